@@ -1,0 +1,1 @@
+//! Frame sources of the ground station (modules land with issues 3 and 4).

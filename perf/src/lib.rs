@@ -1,0 +1,1 @@
+//! Latency measurement of the ground station (modules land with issue 3).
