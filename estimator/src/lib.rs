@@ -8,9 +8,11 @@
 //! - [`pose`]: camera pose in the target frame; roll/pitch/yaw of the conventions.
 //! - [`image`]: borrowed and owned RGB8 frames.
 //! - [`estimate`]: what a frame yields: a [`estimate::Fix`] or a [`estimate::Reason`].
+//! - [`observation`]: one frame after the light stage, the input of the fringe solvers.
 
 pub mod camera;
 pub mod estimate;
+pub mod observation;
 pub mod image;
 pub mod pose;
 pub mod target;
@@ -18,5 +20,6 @@ pub mod target;
 pub use camera::Camera;
 pub use estimate::{Estimate, Fix, IntegerSource, Method, Reason, Uncertainty};
 pub use image::{RgbFrame, RgbImage};
+pub use observation::Observation;
 pub use pose::Pose;
 pub use target::{Axis, Grating, LightId, Pitch, Target};

@@ -1,0 +1,21 @@
+//! What the light stage hands the fringe stage for one frame.
+
+use crate::image::RgbImage;
+use crate::pose::Pose;
+use nalgebra::Point2;
+
+/// One frame after the red lights were found, labelled and fitted: the input of the
+/// fringe solvers (`thesis`, `moire`), which own the camera and target they were built with.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// The frame itself.
+    pub image: RgbImage<'a>,
+    /// Light centroids in the distorted image, pixels, in A, B, C, D, E order.
+    pub lights: [Point2<f64>; 5],
+    /// The pose fitted to the five lights alone (perspective-n-point).
+    pub lights_pose: Pose,
+    /// RMS reprojection error of that fit, pixels.
+    pub lights_rms_px: f64,
+    /// Capture time of the frame, ns (for frame-to-frame unwrapping and prediction).
+    pub t_ns: u64,
+}
