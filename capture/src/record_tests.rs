@@ -1,0 +1,224 @@
+//! Recording round trips: what `Recorder` writes, `read_mcap_frames` and an independent
+//! MCAP reader (mcap's MessageStream) read back.
+
+use super::*;
+use crate::foxglove::PoseInFrame;
+use crate::mcap_source::{read_mcap_frames, to_packed_rgb, McapSourceError};
+use shm_config::messages::FRAME_FLAG_CORRUPT;
+use std::io::Cursor;
+
+/// An 8x4 RGB frame padded to a 30-byte stride, pixel values a function of (k, x, y).
+fn frame(k: u64) -> (FrameHeader, Vec<u8>, Vec<u8>) {
+    let (w, h, stride) = (8u32, 4u32, 30usize);
+    let mut payload = vec![0xEE; stride * h as usize];
+    let mut packed = Vec::new();
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let px = [(k * 40 + x as u64) as u8, (y * 50) as u8, (x * y) as u8];
+            payload[y * stride + 3 * x..y * stride + 3 * x + 3].copy_from_slice(&px);
+            packed.extend_from_slice(&px);
+        }
+    }
+    let header = FrameHeader {
+        sequence: k,
+        capture_ns: 1_000_000_000 + k * 50_000_000,
+        publish_ns: 1_000_000_000 + k * 50_000_000 + 300_000,
+        width: w,
+        height: h,
+        stride: stride as u32,
+        pixel_format: PixelFormat::Rgb8 as u32,
+        ..Default::default()
+    };
+    (header, payload, packed)
+}
+
+fn pose(seq: u64, valid: bool) -> PoseMsg {
+    PoseMsg {
+        frame_sequence: seq,
+        capture_ns: 1_000_000_000 + seq * 50_000_000,
+        publish_ns: 1_000_000_000 + seq * 50_000_000 + 2_000_000,
+        position: [0.1 * seq as f64, -0.2, 0.6],
+        quaternion_wxyz: [0.9950041652780258, 0.09983341664682815, 0.0, 0.0],
+        valid: valid as u8,
+        ..Default::default()
+    }
+}
+
+fn record(compression: Compression) -> (tempfile::TempDir, std::path::PathBuf, Vec<Vec<u8>>) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    let mut rec = Recorder::new(Cursor::new(Vec::new()), compression, 0).unwrap();
+    let mut expected = Vec::new();
+    for k in 0..3 {
+        let (h, payload, packed) = frame(k);
+        assert!(rec.write_frame(&h, &payload, h.publish_ns + 1).unwrap());
+        expected.push(packed);
+    }
+    // A corrupt frame and one whose payload is shorter than its geometry: skipped.
+    let (mut h, payload, _) = frame(3);
+    h.flags = FRAME_FLAG_CORRUPT;
+    assert!(!rec.write_frame(&h, &[], 0).unwrap());
+    let (h, _, _) = frame(4);
+    assert!(!rec.write_frame(&h, &payload[..10], 0).unwrap());
+    rec.write_pose(&pose(1, true), 5).unwrap();
+    rec.write_pose(&pose(2, false), 6).unwrap();
+    let r = ReferencePose {
+        t_ns: 1_050_000_000,
+        position: [0.1, -0.2, 0.61],
+        quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+        ..Default::default()
+    };
+    rec.write_reference(&r, 7).unwrap();
+    let (stats, out) = rec.finish().unwrap();
+    assert_eq!(
+        stats,
+        RecordStats {
+            frames: 3,
+            frames_skipped: 2,
+            poses: 2,
+            valid_poses: 1,
+            references: 1
+        }
+    );
+    std::fs::write(&path, out.into_inner()).unwrap();
+    (dir, path, expected)
+}
+
+#[test]
+fn frames_come_back_packed_with_their_capture_times_for_every_compression() {
+    for c in [Compression::None, Compression::Lz4, Compression::Zstd] {
+        let (_dir, path, expected) = record(c);
+        let frames: Vec<_> = read_mcap_frames(&path)
+            .unwrap()
+            .map(|f| f.unwrap())
+            .collect();
+        assert_eq!(frames.len(), 3, "{c:?}");
+        for (k, f) in frames.iter().enumerate() {
+            assert_eq!(f.t_ns, 1_000_000_000 + k as u64 * 50_000_000);
+            assert_eq!((f.width, f.height), (8, 4));
+            assert_eq!(f.rgb, expected[k], "{c:?} frame {k}");
+        }
+    }
+}
+
+#[test]
+fn an_independent_reader_sees_foxglove_schemas_and_poses() {
+    let (_dir, path, _) = record(Compression::Lz4);
+    let bytes = std::fs::read(&path).unwrap();
+    let mut topics: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m.channel.schema.as_ref().unwrap();
+        match m.channel.topic.as_str() {
+            "/camera/image" => {
+                assert_eq!(
+                    (schema.name.as_str(), schema.encoding.as_str()),
+                    (RAW_IMAGE, "protobuf")
+                );
+                assert_eq!(m.channel.message_encoding, "protobuf");
+            }
+            "/pose" | "/reference" => {
+                assert_eq!(
+                    (schema.name.as_str(), schema.encoding.as_str()),
+                    (POSE_IN_FRAME, "jsonschema")
+                );
+                assert_eq!(m.channel.message_encoding, "json");
+            }
+            _ => {}
+        }
+        topics
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push(m.data.to_vec());
+    }
+    assert_eq!(topics["/camera/image"].len(), 3);
+    assert_eq!(topics["/pose/stats"].len(), 2);
+    assert_eq!(
+        topics["/pose"].len(),
+        1,
+        "only the valid pose is a PoseInFrame"
+    );
+    let p: PoseInFrame = serde_json::from_slice(&topics["/pose"][0]).unwrap();
+    assert_eq!(p.timestamp.ns(), 1_050_000_000);
+    assert_eq!(p.frame_id, "target");
+    assert!((p.pose.position.x - 0.1).abs() < 1e-12);
+    // (w, x, y, z) = (cos 0.1, sin 0.1, 0, 0): 0.2 rad roll, w and x in Foxglove's slots.
+    assert!((p.pose.orientation.w - 0.1f64.cos()).abs() < 1e-12);
+    assert!((p.pose.orientation.x - 0.1f64.sin()).abs() < 1e-12);
+    let r: PoseInFrame = serde_json::from_slice(&topics["/reference"][0]).unwrap();
+    assert!((r.pose.position.z - 0.61).abs() < 1e-12);
+    let stats: serde_json::Value = serde_json::from_slice(&topics["/pose/stats"][1]).unwrap();
+    assert_eq!(stats["valid"], false);
+    assert!((stats["capture_to_pose_ms"].as_f64().unwrap() - 2.0).abs() < 1e-9);
+}
+
+#[test]
+fn bad_files_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("none.mcap");
+    assert!(matches!(
+        read_mcap_frames(&missing),
+        Err(McapSourceError::Open { .. })
+    ));
+    let text = dir.path().join("text.mcap");
+    std::fs::write(&text, "hello, not an mcap file").unwrap();
+    assert!(matches!(
+        read_mcap_frames(&text),
+        Err(McapSourceError::Mcap { .. })
+    ));
+
+    // A recording cut in the middle (the recorder was killed): the frames before the
+    // cut may come out, then an error ends the iteration; nothing panics.
+    let (_d, path, expected) = record(Compression::None);
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let items: Vec<_> = read_mcap_frames(&cut).unwrap().collect();
+    assert!(items.last().is_some_and(|r| r.is_err()));
+    for (k, item) in items.iter().enumerate() {
+        if let Ok(f) = item {
+            assert_eq!(f.rgb, expected[k]);
+        }
+    }
+}
+
+#[test]
+fn json_images_of_other_tools_and_other_encodings_are_read() {
+    use base64::Engine as _;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("json.mcap");
+    let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+    let schema = w.add_schema(RAW_IMAGE, "jsonschema", b"{}").unwrap();
+    let ch = w
+        .add_channel(schema, "/img", "json", &BTreeMap::new())
+        .unwrap();
+    // 2x1 bgr8: blue then red.
+    let data = base64::engine::general_purpose::STANDARD.encode([255u8, 0, 0, 0, 0, 255]);
+    let msg = format!(
+        r#"{{"timestamp":{{"sec":3,"nsec":5}},"frame_id":"c","width":2,"height":1,"encoding":"bgr8","step":6,"data":"{data}"}}"#
+    );
+    let header = MessageHeader {
+        channel_id: ch,
+        sequence: 1,
+        log_time: 0,
+        publish_time: 0,
+    };
+    w.write_to_known_channel(&header, msg.as_bytes()).unwrap();
+    w.write_to_known_channel(&header, b"{broken").unwrap();
+    w.finish().unwrap();
+    std::fs::write(&path, w.into_inner().into_inner()).unwrap();
+    let items: Vec<_> = read_mcap_frames(&path).unwrap().collect();
+    assert_eq!(items.len(), 2);
+    let f = items[0].as_ref().unwrap();
+    assert_eq!(f.t_ns, 3_000_000_005);
+    assert_eq!(f.rgb, [0, 0, 255, 255, 0, 0]);
+    assert!(matches!(items[1], Err(McapSourceError::BadImage { .. })));
+
+    assert_eq!(
+        to_packed_rgb(&[7, 9, 0], 2, 1, 3, "mono8").unwrap(),
+        [7, 7, 7, 9, 9, 9]
+    );
+    assert!(to_packed_rgb(&[0; 6], 2, 1, 6, "rgba8").is_err());
+    assert!(to_packed_rgb(&[0; 5], 2, 1, 6, "rgb8").is_err());
+    assert!(to_packed_rgb(&[0; 6], 2, 1, 2, "rgb8").is_err());
+}

@@ -1,0 +1,303 @@
+//! The synthetic camera: renders the RGB8 frame a calibrated camera sees of the
+//! moire target from a given pose, the way the reference renders of
+//! `shared/samples` are made (so the estimator can be tested on unlimited frames
+//! with known truth).
+//!
+//! Per frame: every sub-pixel sample's ray (undistorted once per camera, [`rays`])
+//! is cut with the target top; strips are traced through the stack with exact
+//! refraction to the bottom ruling ([`optics`]); lights glow, the enclosure is flat
+//! grey, the floor is tiled ([`scene`], [`floor`]). Then lens blur, gamma and sensor
+//! noise ([`post`]) and, on demand, a fault ([`faults`]). Rows run in parallel
+//! (rayon); the buffers live in the [`Renderer`], so a frame allocates nothing.
+//!
+//! Modules:
+//! - [`rays`]: the per-camera ray table.
+//! - [`optics`]: refraction through the layer stack, Ronchi rulings.
+//! - [`scene`]: what a ray sees, and the appearance constants.
+//! - [`floor`]: the floor texture.
+//! - [`trace`]: casting one row's samples, with per-pixel fast paths.
+//! - [`post`]: blur, gamma, noise.
+//! - [`faults`]: snow, tint, red blob, black.
+
+pub mod faults;
+pub mod floor;
+pub mod optics;
+pub mod post;
+pub mod rays;
+pub mod scene;
+pub mod trace;
+
+pub use faults::{Fault, FrameKind};
+pub use scene::{Appearance, RedBlob};
+
+use estimator::{Camera, Pose, RgbFrame, Target};
+use post::{GammaLut, RowNoise};
+use rayon::prelude::*;
+use trace::{Extras, View};
+
+/// How the sensor is simulated.
+#[derive(Debug, Clone, Copy)]
+pub struct RenderSettings {
+    /// Samples per pixel side (1 ..= 8); 4 gives the 16 samples a pixel that make the
+    /// fine rulings alias and average as on a real sensor.
+    pub supersampling: usize,
+    /// Lens blur, Gaussian standard deviation in pixels (0 ..= 5).
+    pub blur_sigma: f64,
+    /// Sensor noise, standard deviation in 8-bit output levels (0 ..= 50).
+    pub noise_sigma: f64,
+    /// Display gamma of the output (1 ..= 3).
+    pub gamma: f64,
+    pub look: Appearance,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings {
+            supersampling: 4,
+            blur_sigma: 0.5,
+            noise_sigma: 2.85,
+            gamma: 2.2,
+            look: Appearance::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error("render settings: `{key}` {problem}")]
+    Settings { key: &'static str, problem: String },
+    #[error("pose: {0}")]
+    Pose(String),
+    #[error("output buffer holds {len} bytes, a {width}x{height} RGB8 frame needs {need}")]
+    Buffer {
+        len: usize,
+        need: usize,
+        width: usize,
+        height: usize,
+    },
+}
+
+impl RenderSettings {
+    pub fn validate(&self) -> Result<(), RenderError> {
+        let bad = |key, problem: &str| {
+            Err(RenderError::Settings {
+                key,
+                problem: problem.to_string(),
+            })
+        };
+        if !(1..=8).contains(&self.supersampling) {
+            return bad("supersampling", "must be 1 to 8 samples a pixel side");
+        }
+        if !(self.blur_sigma.is_finite() && (0.0..=5.0).contains(&self.blur_sigma)) {
+            return bad("blur_sigma", "must be 0 to 5 px");
+        }
+        if !(self.noise_sigma.is_finite() && (0.0..=50.0).contains(&self.noise_sigma)) {
+            return bad("noise_sigma", "must be 0 to 50 levels");
+        }
+        if !(self.gamma.is_finite() && (1.0..=3.0).contains(&self.gamma)) {
+            return bad("gamma", "must be 1 to 3");
+        }
+        Ok(())
+    }
+}
+
+/// Renders frames of one target through one camera. Reuse it: building it
+/// undistorts every sample ray (about 0.2 s at 640x480x16), a frame does not.
+pub struct Renderer {
+    camera: Camera,
+    target: Target,
+    settings: RenderSettings,
+    rays: rays::RayTable,
+    scene: scene::Scene,
+    kernel: Vec<f32>,
+    lut: GammaLut,
+    corners: Vec<[f32; 2]>,
+    linear: Vec<f32>,
+    blurred: Vec<f32>,
+}
+
+impl Renderer {
+    pub fn new(
+        camera: Camera,
+        target: Target,
+        settings: RenderSettings,
+    ) -> Result<Renderer, RenderError> {
+        settings.validate()?;
+        let rays = rays::RayTable::new(&camera, settings.supersampling);
+        let scene = scene::Scene::new(&target, settings.look);
+        let (camera_w, camera_h) = (camera.width() as usize, camera.height() as usize);
+        let n = camera_w * camera_h * 3;
+        Ok(Renderer {
+            kernel: post::gaussian_kernel(settings.blur_sigma),
+            lut: GammaLut::new(settings.gamma),
+            camera,
+            target,
+            settings,
+            rays,
+            scene,
+            corners: vec![[0.0; 2]; (camera_w + 1) * (camera_h + 1)],
+            linear: vec![0.0; n],
+            blurred: vec![0.0; n],
+        })
+    }
+
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+    pub fn target(&self) -> &Target {
+        &self.target
+    }
+    pub fn settings(&self) -> &RenderSettings {
+        &self.settings
+    }
+    /// Bytes of one packed RGB8 frame.
+    pub fn frame_bytes(&self) -> usize {
+        self.camera.width() as usize * self.camera.height() as usize * 3
+    }
+
+    /// The per-sample form of a pose; refuses poses the renderer cannot image.
+    fn view(pose: &Pose) -> Result<View, RenderError> {
+        if !pose.is_finite() {
+            return Err(RenderError::Pose("not finite".into()));
+        }
+        let p = pose.position;
+        if p.z < 1e-3 || p.z > 100.0 || p.x.abs() > 100.0 || p.y.abs() > 100.0 {
+            return Err(RenderError::Pose(format!(
+                "camera at ({:.3}, {:.3}, {:.3}) m: it must be above the target top (z > 1 mm) and within 100 m",
+                p.x, p.y, p.z
+            )));
+        }
+        let m = pose.rotation.to_rotation_matrix();
+        let r = [0, 1, 2].map(|i| [0, 1, 2].map(|j| m[(i, j)] as f32));
+        Ok(View {
+            c: [p.x as f32, p.y as f32, p.z as f32],
+            r,
+        })
+    }
+
+    /// Draws random parameters for a fault of `kind` seen from `pose` (a red blob
+    /// lands on visible floor).
+    pub fn draw_fault<R: rand::Rng>(
+        &self,
+        kind: FrameKind,
+        pose: &Pose,
+        rng: &mut R,
+    ) -> Result<Fault, RenderError> {
+        let view = Self::view(pose)?;
+        let (body, depth) = (self.scene.body, self.scene.floor_depth);
+        let cam = &self.camera;
+        Ok(Fault::draw(
+            kind,
+            rng,
+            (cam.width(), cam.height()),
+            |u, v| {
+                let n = cam.pixel_to_normalized(nalgebra::Point2::new(u, v));
+                faults::floor_point(&view, [n.x as f32, n.y as f32], &body, depth)
+            },
+        ))
+    }
+
+    /// Renders the frame seen from `pose` with `fault` into `out` (packed RGB8,
+    /// `frame_bytes()` long, e.g. a loaned shared-memory slice). `seed` seeds the
+    /// sensor noise: the same (pose, fault, seed) gives the same bytes.
+    pub fn render_into(
+        &mut self,
+        pose: &Pose,
+        fault: &Fault,
+        seed: u64,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
+        let (w, h) = (self.camera.width() as usize, self.camera.height() as usize);
+        if out.len() != w * h * 3 {
+            return Err(RenderError::Buffer {
+                len: out.len(),
+                need: w * h * 3,
+                width: w,
+                height: h,
+            });
+        }
+        let view = Self::view(pose)?;
+        if let Fault::Black = fault {
+            black_frame(out, w, seed);
+            return Ok(());
+        }
+        let extras = Extras {
+            blob: match fault {
+                Fault::RedBlob(b) => Some(*b),
+                _ => None,
+            },
+        };
+        let gain = match fault {
+            Fault::Tint { gain } => *gain,
+            _ => [1.0; 3],
+        };
+        let n = self.rays.samples_per_side();
+        let rays = &self.rays;
+        self.corners
+            .par_chunks_mut(w + 1)
+            .zip(rays.corners().par_chunks(w + 1))
+            .for_each(|(out, rays)| trace::corner_row(&view, rays, out));
+        let (scene, corners) = (&self.scene, &self.corners);
+        self.linear
+            .par_chunks_mut(w * 3)
+            .enumerate()
+            .for_each(|(v, row)| {
+                let upper = &corners[v * (w + 1)..(v + 1) * (w + 1)];
+                let lower = &corners[(v + 1) * (w + 1)..(v + 2) * (w + 1)];
+                trace::trace_row(scene, &view, &extras, rays.row(v), n * n, upper, lower, row)
+            });
+        // Lens blur: rows into `blurred`, then columns back into `linear`.
+        let kernel = &self.kernel;
+        self.blurred
+            .par_chunks_mut(w * 3)
+            .zip(self.linear.par_chunks(w * 3))
+            .for_each(|(dst, src)| post::blur_row(src, dst, kernel));
+        let blurred = &self.blurred;
+        self.linear
+            .par_chunks_mut(w * 3)
+            .enumerate()
+            .for_each(|(v, dst)| post::blur_column_row(blurred, w * 3, h, v, kernel, dst));
+        let (linear, lut) = (&self.linear, &self.lut);
+        let sigma = self.settings.noise_sigma as f32;
+        out.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
+            let mut noise = RowNoise::new(seed, v, sigma);
+            post::finish_row(
+                &linear[v * w * 3..(v + 1) * w * 3],
+                gain,
+                lut,
+                &mut noise,
+                row,
+            );
+            if let Fault::Snow { density, sigma } = fault {
+                let mut snow = RowNoise::new(seed ^ 0x5a0e_5a0e, v, *sigma);
+                faults::snow_row(row, &mut snow, *density);
+            }
+        });
+        Ok(())
+    }
+
+    /// Renders into a new frame.
+    pub fn render(
+        &mut self,
+        pose: &Pose,
+        fault: &Fault,
+        seed: u64,
+    ) -> Result<RgbFrame, RenderError> {
+        let (w, h) = (self.camera.width() as usize, self.camera.height() as usize);
+        let mut frame = RgbFrame::new(w, h);
+        self.render_into(pose, fault, seed, &mut frame.data)?;
+        Ok(frame)
+    }
+}
+
+/// No picture: the receiver's black, a level or two of noise.
+fn black_frame(out: &mut [u8], width: usize, seed: u64) {
+    out.par_chunks_mut(width * 3)
+        .enumerate()
+        .for_each(|(v, row)| {
+            let mut noise = RowNoise::new(seed, v, 1.5);
+            for o in row.iter_mut() {
+                *o = noise.next().abs().round().min(255.0) as u8;
+            }
+        });
+}

@@ -1,0 +1,208 @@
+//! Scenarios: a TOML file that says how the camera moves, which faults the frames
+//! carry, at what rate, with which seed. The same file and seed always give the same
+//! poses, fault kinds and pixels.
+//!
+//! ```toml
+//! name = "hover"
+//! rate = 20.0            # frames per second (default 20)
+//! frames = 400           # length of a recording (default: the grid's size, or 200)
+//! seed = 1
+//! # camera = "cam.yaml"  # optional, relative to this file (default: the eye camera)
+//! # target = "t.toml"    # optional (default: the thesis target)
+//!
+//! [render]               # optional; the defaults match the reference renders
+//! supersampling = 4
+//!
+//! [motion]
+//! kind = "hover"         # hover | wander | descent | grid
+//! centre = [0.1075, 0.1397, 0.6]
+//!
+//! [faults]               # optional per-frame rates
+//! snow = 0.02
+//! blackout_rate = 0.005
+//! blackout_frames = [3, 10]
+//! ```
+//!
+//! Unknown keys and bad values are errors that name the key.
+//!
+//! Modules: [`motion`] (trajectories), [`schedule`] (fault kinds per frame).
+
+pub mod motion;
+pub mod schedule;
+
+pub use motion::{Motion, MotionSpec};
+pub use schedule::{FaultRates, FaultSchedule};
+
+use crate::render::RenderSettings;
+use estimator::camera::CameraError;
+use estimator::target::TargetError;
+use estimator::{Camera, Pose, Target};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read scenario {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("scenario: {0}")]
+    Parse(String),
+    #[error("scenario: `{key}` {problem}")]
+    Bad { key: String, problem: String },
+    #[error("scenario camera: {0}")]
+    Camera(#[from] CameraError),
+    #[error("scenario target: {0}")]
+    Target(#[from] TargetError),
+}
+
+impl From<(String, String)> for ScenarioError {
+    fn from((key, problem): (String, String)) -> Self {
+        ScenarioError::Bad { key, problem }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    name: Option<String>,
+    rate: Option<f64>,
+    frames: Option<u64>,
+    #[serde(default)]
+    seed: u64,
+    camera: Option<PathBuf>,
+    target: Option<PathBuf>,
+    #[serde(default)]
+    render: RenderTable,
+    motion: MotionSpec,
+    #[serde(default)]
+    faults: FaultRates,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RenderTable {
+    supersampling: Option<usize>,
+    blur_sigma: Option<f64>,
+    noise_sigma: Option<f64>,
+    gamma: Option<f64>,
+}
+
+/// A loaded, validated scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub name: String,
+    /// Frames per second.
+    pub rate: f64,
+    pub frames: u64,
+    pub seed: u64,
+    pub camera: Camera,
+    pub target: Target,
+    pub render: RenderSettings,
+    pub motion: Motion,
+    pub faults: FaultRates,
+}
+
+/// Default frame rate, frames per second (the thesis's camera).
+pub const DEFAULT_RATE: f64 = 20.0;
+
+impl Scenario {
+    pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let default_name = path.file_stem().map(|s| s.to_string_lossy().into_owned());
+        let mut s = Scenario::from_toml_str(&text, base)?;
+        if s.name.is_empty() {
+            s.name = default_name.unwrap_or_default();
+        }
+        Ok(s)
+    }
+
+    /// Parses a scenario; relative camera/target paths are taken from `base`.
+    pub fn from_toml_str(text: &str, base: &Path) -> Result<Scenario, ScenarioError> {
+        let f: File = toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        let camera = match &f.camera {
+            Some(p) => Camera::load(base.join(p))?,
+            None => Camera::default_eyecam(),
+        };
+        let target = match &f.target {
+            Some(p) => Target::load(base.join(p))?,
+            None => Target::default_thesis(),
+        };
+        let rate = f.rate.unwrap_or(DEFAULT_RATE);
+        if !(rate.is_finite() && rate > 0.0 && rate <= 10_000.0) {
+            return Err(bad(
+                "rate",
+                format!("must be 0 to 10000 frames/s, got {rate}"),
+            ));
+        }
+        let d = RenderSettings::default();
+        let render = RenderSettings {
+            supersampling: f.render.supersampling.unwrap_or(d.supersampling),
+            blur_sigma: f.render.blur_sigma.unwrap_or(d.blur_sigma),
+            noise_sigma: f.render.noise_sigma.unwrap_or(d.noise_sigma),
+            gamma: f.render.gamma.unwrap_or(d.gamma),
+            look: d.look,
+        };
+        render.validate().map_err(|e| match e {
+            crate::render::RenderError::Settings { key, problem } => {
+                bad(&format!("render.{key}"), problem)
+            }
+            other => bad("render", other.to_string()),
+        })?;
+        f.faults.validate()?;
+        let motion = Motion::new(f.motion, f.seed, &camera, &target)?;
+        let frames = f.frames.or(motion.frames()).unwrap_or(200);
+        if frames == 0 || frames > 100_000_000 {
+            return Err(bad("frames", format!("must be 1 to 1e8, got {frames}")));
+        }
+        Ok(Scenario {
+            name: f.name.unwrap_or_default(),
+            rate,
+            frames,
+            seed: f.seed,
+            camera,
+            target,
+            render,
+            motion,
+            faults: f.faults,
+        })
+    }
+
+    /// The same scenario with another seed (poses, faults and noise all change).
+    pub fn with_seed(self, seed: u64) -> Result<Scenario, ScenarioError> {
+        let motion = Motion::new(self.motion.spec().clone(), seed, &self.camera, &self.target)?;
+        Ok(Scenario {
+            seed,
+            motion,
+            ..self
+        })
+    }
+
+    /// Timestamp of a frame, ns from the first.
+    pub fn t_ns(&self, frame: u64) -> u64 {
+        (frame as f64 * 1e9 / self.rate).round() as u64
+    }
+
+    /// The true camera pose of a frame.
+    pub fn pose(&self, frame: u64) -> Pose {
+        self.motion.pose(frame, self.t_ns(frame) as f64 * 1e-9)
+    }
+
+    /// The fault kinds of this scenario's frames, in order.
+    pub fn schedule(&self) -> FaultSchedule {
+        FaultSchedule::new(self.faults.clone(), self.seed)
+    }
+}
+
+fn bad(key: &str, problem: String) -> ScenarioError {
+    ScenarioError::Bad {
+        key: key.to_string(),
+        problem,
+    }
+}

@@ -1,0 +1,243 @@
+//! The synthetic camera as a frame source, and recordings in the samples' format.
+//!
+//! [`SynthSource`] turns a [`Scenario`] into frames: each call of
+//! [`SynthSource::next_frame`] renders the next frame straight into the caller's
+//! buffer (a loaned shared-memory slice, a `Vec`, ...) and returns its
+//! [`FrameInfo`]: index, timestamp at the scenario's rate, fault kind and the true
+//! camera pose (the truth a reference service publishes). It does not pace itself:
+//! the caller sleeps to `t_ns` if it wants real time.
+//!
+//! ```no_run
+//! use capture::scenario::Scenario;
+//! use capture::synth::SynthSource;
+//! let scenario = Scenario::load("capture/scenarios/hover.toml").unwrap();
+//! let mut source = SynthSource::new(scenario).unwrap();
+//! let mut buf = vec![0u8; source.frame_bytes()];
+//! let info = source.next_frame(&mut buf).unwrap();
+//! println!("frame {} at {} ns: {} {:?}", info.frame, info.t_ns, info.kind, info.pose);
+//! ```
+//!
+//! Poses may instead come from outside, one per frame (a simulated vehicle feeding
+//! poses over shared memory): [`SynthSource::with_pose_feed`] takes a closure
+//! `(frame, t_ns) -> Option<Pose>`, or call [`SynthSource::next_frame_at`] with the
+//! pose. Faults still follow the scenario's schedule.
+//!
+//! [`record`] writes `DIR/frames/NNNNNN.png` and `DIR/truth.csv` exactly as in
+//! `shared/samples` (header `frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw`).
+
+use crate::render::{Fault, FrameKind, RenderError, Renderer};
+use crate::scenario::{FaultSchedule, Scenario};
+use estimator::Pose;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// What a rendered frame shows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameInfo {
+    pub frame: u64,
+    /// ns since the first frame, at the scenario's rate.
+    pub t_ns: u64,
+    pub kind: FrameKind,
+    /// The true camera pose in the target frame.
+    pub pose: Pose,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error("frame {frame}: the pose feed gave no pose")]
+    NoPose { frame: u64 },
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot encode {path}: {message}")]
+    Png { path: PathBuf, message: String },
+}
+
+/// A per-frame pose supplier: `(frame, t_ns) -> pose`.
+pub type PoseFeed = Box<dyn FnMut(u64, u64) -> Option<Pose> + Send>;
+
+/// Frames of a scenario, rendered on demand.
+pub struct SynthSource {
+    renderer: Renderer,
+    scenario: Scenario,
+    schedule: FaultSchedule,
+    feed: Option<PoseFeed>,
+    next: u64,
+}
+
+impl SynthSource {
+    /// Builds the renderer for the scenario's camera and target (undistorts the ray
+    /// table: a fraction of a second).
+    pub fn new(scenario: Scenario) -> Result<SynthSource, SynthError> {
+        let renderer = Renderer::new(
+            scenario.camera.clone(),
+            scenario.target.clone(),
+            scenario.render,
+        )?;
+        Ok(SynthSource {
+            schedule: scenario.schedule(),
+            renderer,
+            scenario,
+            feed: None,
+            next: 0,
+        })
+    }
+
+    /// Takes each frame's pose from `feed` instead of the scenario's motion.
+    pub fn with_pose_feed(
+        mut self,
+        feed: impl FnMut(u64, u64) -> Option<Pose> + Send + 'static,
+    ) -> SynthSource {
+        self.feed = Some(Box::new(feed));
+        self
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+    pub fn renderer(&self) -> &Renderer {
+        &self.renderer
+    }
+    pub fn width(&self) -> u32 {
+        self.scenario.camera.width()
+    }
+    pub fn height(&self) -> u32 {
+        self.scenario.camera.height()
+    }
+    /// Bytes of one packed RGB8 frame.
+    pub fn frame_bytes(&self) -> usize {
+        self.renderer.frame_bytes()
+    }
+    /// Frames per second.
+    pub fn rate(&self) -> f64 {
+        self.scenario.rate
+    }
+    /// Index of the frame the next call renders.
+    pub fn position(&self) -> u64 {
+        self.next
+    }
+
+    /// Renders the next frame into `out` (`frame_bytes()` long).
+    pub fn next_frame(&mut self, out: &mut [u8]) -> Result<FrameInfo, SynthError> {
+        let frame = self.next;
+        let t_ns = self.scenario.t_ns(frame);
+        let pose = match &mut self.feed {
+            Some(feed) => feed(frame, t_ns),
+            None => Some(self.scenario.pose(frame)),
+        };
+        match pose {
+            Some(p) => self.next_frame_at(&p, out),
+            None => {
+                // Keep the schedule in step with the frame count.
+                self.schedule.next_kind();
+                self.next += 1;
+                Err(SynthError::NoPose { frame })
+            }
+        }
+    }
+
+    /// Renders the next frame seen from `pose` (an external pose for this frame).
+    /// The frame counter, the clock and the fault schedule advance even when the pose
+    /// is refused.
+    pub fn next_frame_at(&mut self, pose: &Pose, out: &mut [u8]) -> Result<FrameInfo, SynthError> {
+        let frame = self.next;
+        self.next += 1;
+        let t_ns = self.scenario.t_ns(frame);
+        let kind = self.schedule.next_kind();
+        let mut rng = self.schedule.parameter_rng(frame);
+        let fault: Fault = self.renderer.draw_fault(kind, pose, &mut rng)?;
+        let seed = self.scenario.seed ^ frame.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        self.renderer.render_into(pose, &fault, seed, out)?;
+        Ok(FrameInfo {
+            frame,
+            t_ns,
+            kind,
+            pose: *pose,
+        })
+    }
+}
+
+/// The header of truth.csv.
+pub const TRUTH_HEADER: &str = "frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw";
+
+/// One truth.csv row (no newline), with the samples' precision: 6 decimals for
+/// positions (m), 8 for the quaternion and the angles (rad); qw >= 0.
+pub fn truth_row(info: &FrameInfo) -> String {
+    let p = info.pose.position;
+    let q = info.pose.wxyz();
+    let (roll, pitch, yaw) = info.pose.rpy();
+    format!(
+        "{},{},{},{:.6},{:.6},{:.6},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8}",
+        info.frame, info.t_ns, info.kind, p.x, p.y, p.z, q[0], q[1], q[2], q[3], roll, pitch, yaw
+    )
+}
+
+/// Writes a packed RGB8 buffer as an 8-bit RGB PNG.
+pub fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), SynthError> {
+    let io = |source| SynthError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let png_err = |e: png::EncodingError| SynthError::Png {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let file = std::fs::File::create(path).map_err(io)?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Fast);
+    let mut writer = enc.write_header().map_err(png_err)?;
+    writer.write_image_data(rgb).map_err(png_err)?;
+    writer.finish().map_err(png_err)
+}
+
+/// What a recording holds.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RecordSummary {
+    pub frames: u64,
+    /// Frames per kind, in [`FrameKind::ALL`] order.
+    pub kinds: [u64; 5],
+}
+
+/// Records `frames` frames of `source` into `dir` (created if missing): PNGs under
+/// `dir/frames/` and `dir/truth.csv`. `progress` is called after each frame.
+pub fn record(
+    source: &mut SynthSource,
+    dir: &Path,
+    frames: u64,
+    mut progress: impl FnMut(&FrameInfo),
+) -> Result<RecordSummary, SynthError> {
+    let frames_dir = dir.join("frames");
+    std::fs::create_dir_all(&frames_dir).map_err(|source| SynthError::Io {
+        path: frames_dir.clone(),
+        source,
+    })?;
+    let truth_path = dir.join("truth.csv");
+    let io = |source| SynthError::Io {
+        path: truth_path.clone(),
+        source,
+    };
+    let mut truth = std::io::BufWriter::new(std::fs::File::create(&truth_path).map_err(io)?);
+    writeln!(truth, "{TRUTH_HEADER}").map_err(io)?;
+    let mut buf = vec![0u8; source.frame_bytes()];
+    let mut summary = RecordSummary::default();
+    for _ in 0..frames {
+        let info = source.next_frame(&mut buf)?;
+        let png = frames_dir.join(format!("{:06}.png", info.frame));
+        write_png(&png, source.width(), source.height(), &buf)?;
+        writeln!(truth, "{}", truth_row(&info)).map_err(io)?;
+        summary.frames += 1;
+        summary.kinds[FrameKind::ALL
+            .iter()
+            .position(|k| *k == info.kind)
+            .unwrap_or(0)] += 1;
+        progress(&info);
+    }
+    truth.flush().map_err(io)?;
+    Ok(summary)
+}

@@ -1,0 +1,99 @@
+//! One 640x480 RGB frame to a pose, on one core, for each method: the per-frame cost
+//! of the estimator process. Uses a shared sample frame when present (a real target
+//! with fringes), else a frame drawn here (lights only: the fringe methods then measure
+//! their refusal path, and say so).
+//!
+//! Criterion prints the median; p99 comes from our own sample of per-call times.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use estimator::records::{read_png, read_truth};
+use estimator::{Camera, Estimator, EstimatorOptions, Method, Pose, RgbFrame, Target};
+use nalgebra::Vector3;
+use std::hint::black_box;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// A sample frame and its true pose, or a frame drawn from a known pose.
+fn frame(camera: &Camera, target: &Target) -> (RgbFrame, Pose, &'static str) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/samples/flight");
+    if let (Ok(img), Ok(truth)) = (
+        read_png(&dir.join("frames/000040.png")),
+        read_truth(&dir.join("truth.csv")),
+    ) {
+        if let Some(t) = truth.iter().find(|t| t.frame == 40) {
+            return (img, t.pose, "sample flight/000040");
+        }
+    }
+    let pose = Pose::from_rpy(Vector3::new(0.1075, 0.1397, 0.55), 0.05, -0.03, 0.2);
+    let (w, h) = (camera.width() as usize, camera.height() as usize);
+    let mut img = RgbFrame::new(w, h);
+    img.data
+        .chunks_exact_mut(3)
+        .for_each(|p| p.copy_from_slice(&[90, 92, 100]));
+    let f = camera.focal().0;
+    for c in target.light_positions() {
+        let pc = pose.target_to_camera(&Vector3::new(c.x, c.y, 0.0));
+        let Some(px) = camera.project(&pc) else {
+            continue;
+        };
+        let r = f * target.lights.radius / pc.z;
+        for y in (px.y - r - 1.0).max(0.0) as usize..((px.y + r + 2.0) as usize).min(h) {
+            for x in (px.x - r - 1.0).max(0.0) as usize..((px.x + r + 2.0) as usize).min(w) {
+                if (x as f64 - px.x).hypot(y as f64 - px.y) <= r {
+                    img.data[3 * (y * w + x)..3 * (y * w + x) + 3].copy_from_slice(&[250, 70, 60]);
+                }
+            }
+        }
+    }
+    (img, pose, "synthetic (lights only)")
+}
+
+fn bench(c: &mut Criterion) {
+    let camera = Camera::default_eyecam();
+    let target = Target::default_thesis();
+    let (img, truth, source) = frame(&camera, &target);
+    let image = img.view().expect("frame");
+    for method in Method::ALL {
+        let mut est = Estimator::new(
+            camera.clone(),
+            target.clone(),
+            method,
+            EstimatorOptions::default(),
+        );
+        // Acquire once with the reference, then track the same frame, 50 ms apart.
+        let mut t_ns = 0u64;
+        let first = est.estimate(&image, t_ns, Some(&truth));
+        println!(
+            "{method} on {source}: first frame {:?}",
+            first.map(|f| f.integers)
+        );
+        c.bench_function(&format!("frame_to_pose/{method}"), |b| {
+            b.iter(|| {
+                t_ns += 50_000_000;
+                black_box(est.estimate(black_box(&image), t_ns, None))
+            })
+        });
+        let mut times: Vec<Duration> = (0..2000)
+            .map(|_| {
+                t_ns += 50_000_000;
+                let t0 = Instant::now();
+                black_box(est.estimate(&image, t_ns, None)).ok();
+                t0.elapsed()
+            })
+            .collect();
+        times.sort_unstable();
+        println!(
+            "frame_to_pose/{method}: median {:.3} ms, p99 {:.3} ms over {} calls",
+            times[times.len() / 2].as_secs_f64() * 1e3,
+            times[times.len() * 99 / 100].as_secs_f64() * 1e3,
+            times.len()
+        );
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(50).measurement_time(Duration::from_secs(3));
+    targets = bench
+}
+criterion_main!(benches);

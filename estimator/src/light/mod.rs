@@ -1,0 +1,134 @@
+//! The red-light stage: find the target's five lights in a frame, label them A..E and
+//! measure their centres to a fraction of a pixel.
+//!
+//! It is the gate of every method: a frame goes on to a pose only when exactly one set
+//! of red blobs is a plausible view of the known light layout. Everything else is a
+//! [`Reason`]: no picture, too few lights, lights cut by the image border, no set that
+//! fits, or two sets that fit (a red object on the floor can mimic a light; the stage
+//! refuses to guess rather than risk a wrong pose).
+
+pub mod blob;
+pub mod layout;
+
+use crate::camera::Camera;
+use crate::estimate::Reason;
+use crate::image::RgbImage;
+use crate::pnp::PnpFit;
+use crate::target::Target;
+use blob::{Balance, Blob, BlobOptions, BlobScanner};
+use layout::{LayoutOptions, Search};
+use nalgebra::Point2;
+
+/// The five lights of one frame, A..E.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightSet {
+    /// Centroids in distorted pixel coordinates (pixel centres at integers), A..E.
+    pub pixels: [Point2<f64>; 5],
+    /// Blob areas, pixels, A..E.
+    pub areas: [usize; 5],
+    /// Peak balanced redness above the local background, A..E.
+    pub contrast: [f64; 5],
+    /// How far A lies from where the other four put it, pixels.
+    pub a_residual_px: f64,
+    /// Red blobs that passed the size and shape checks (5 without distractors).
+    pub candidates: usize,
+    /// The rigid pose fit of the five lights (perspective-n-point), which the layout
+    /// check already ran.
+    pub fit: PnpFit,
+}
+
+/// All thresholds of the light stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightOptions {
+    pub blob: BlobOptions,
+    pub layout: LayoutOptions,
+    /// A frame without red blobs has no picture when its mean channel level (0..=255)
+    /// is below `dark_level` (black, a blackout) or its grid pixels span less than
+    /// `flat_spread` (a uniform frame: lens cap, saturated, a stuck sensor).
+    pub dark_level: f64,
+    pub flat_spread: f64,
+}
+
+impl Default for LightOptions {
+    fn default() -> Self {
+        LightOptions {
+            blob: BlobOptions::default(),
+            layout: LayoutOptions::default(),
+            dark_level: 6.0,
+            flat_spread: 8.0,
+        }
+    }
+}
+
+/// The light stage with its buffers kept between frames.
+#[derive(Debug, Clone, Default)]
+pub struct LightFinder {
+    pub options: LightOptions,
+    scanner: BlobScanner,
+    /// The blobs of the last frame (for diagnostics and tests).
+    blobs: Vec<Blob>,
+}
+
+impl LightFinder {
+    pub fn new(options: LightOptions) -> LightFinder {
+        LightFinder {
+            options,
+            ..LightFinder::default()
+        }
+    }
+
+    /// The red blobs of the last frame, strongest first.
+    pub fn blobs(&self) -> &[Blob] {
+        &self.blobs
+    }
+
+    /// Finds, labels and measures the five lights of a frame.
+    pub fn find(
+        &mut self,
+        image: &RgbImage,
+        camera: &Camera,
+        target: &Target,
+    ) -> Result<LightSet, Reason> {
+        let opt = self.options;
+        let balance = Balance::of_frame(image);
+        self.blobs = self.scanner.scan(image, &balance, &opt.blob);
+        let blobs = &self.blobs;
+        let any_cut = blobs.iter().any(|b| b.at_border);
+        if blobs.len() < 5 {
+            let no_picture =
+                balance.mean_level < opt.dark_level || balance.spread < opt.flat_spread;
+            return Err(if no_picture && blobs.is_empty() {
+                Reason::NoPicture
+            } else if any_cut {
+                Reason::OutOfView
+            } else {
+                Reason::TooFewLights
+            });
+        }
+        match layout::search(blobs, camera, target, &opt.layout) {
+            Search::Found(m) => {
+                let set = m.index.map(|i| &blobs[i]);
+                if set.iter().any(|b| b.at_border) {
+                    return Err(Reason::OutOfView);
+                }
+                Ok(LightSet {
+                    pixels: set.map(|b| b.centre),
+                    areas: set.map(|b| b.area),
+                    contrast: set.map(|b| b.contrast),
+                    a_residual_px: m.a_residual_px,
+                    candidates: blobs.len(),
+                    fit: m.fit,
+                })
+            }
+            Search::Ambiguous => Err(Reason::AmbiguousLights),
+            Search::None if any_cut => Err(Reason::OutOfView),
+            Search::None => Err(Reason::NoLayoutMatch),
+        }
+    }
+}
+
+/// Finds the five lights of a frame with the default options (allocates its buffers;
+/// keep a [`LightFinder`] to reuse them frame after frame).
+pub fn find_lights(image: &RgbImage, camera: &Camera, target: &Target) -> Result<LightSet, Reason> {
+    LightFinder::default().find(image, camera, target)
+}

@@ -1,0 +1,26 @@
+//! The `moire` method: sub-millimetre pose from one joint fit over lights and fringes.
+//!
+//! The fringe phase a pixel sees measures the angle of its ray through the layer stack
+//! (exact refraction, [`model`]); the lights tie the image to the target. One
+//! Levenberg-Marquardt problem ([`fit`]) takes both: the five lights' reprojection and
+//! the phases of several windows along each of the four strips ([`demod`]), demodulated
+//! against the phase the current pose predicts. The 2 pi integers are derived on every
+//! frame from the target alone, coarse to fine, and cross-checked ([`integers`]); a
+//! reference pose, when one is given, only seeds (re-)acquisition.
+//!
+//! Submodules: [`model`] phase of a ray; [`rays`] per-camera ray table; [`footprint`]
+//! a strip's pixels; [`demod`] window phases; [`fit`] the joint LM; [`integers`] the
+//! ladder; [`solver`] the per-frame sequence and the acquisition state.
+
+// `!(x > limit)` is how this code rejects NaN along with out-of-range values, on purpose.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod demod;
+pub mod fit;
+pub mod footprint;
+pub mod integers;
+pub mod model;
+pub mod rays;
+pub mod solver;
+
+pub use solver::{MoireConfig, MoireSolver};

@@ -1,0 +1,179 @@
+//! One frame to one [`Estimate`]: frame checks, the light stage, the lights pose, then
+//! the method's solver.
+//!
+//! The light stage gates every method: a frame without exactly one plausible set of
+//! five lights gives its [`Reason`] and tells the fringe solver the target was lost, so
+//! the next good frame is a re-acquisition. Whatever a solver returns is checked again
+//! here (finite, camera above the target, the five lights reprojecting where they were
+//! seen) so that no method can hand out a pose the light evidence contradicts.
+
+use crate::camera::Camera;
+use crate::estimate::{Estimate, Fix, IntegerSource, Method, Reason};
+use crate::image::RgbImage;
+use crate::light::{LightFinder, LightOptions, LightSet};
+use crate::moire::MoireSolver;
+use crate::observation::Observation;
+use crate::pose::Pose;
+use crate::target::Target;
+use crate::thesis::ThesisSolver;
+use nalgebra::Vector3;
+
+/// Options of the frame pipeline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorOptions {
+    pub lights: LightOptions,
+    /// Largest distance, pixels, between where a returned pose puts a light and where the
+    /// light was measured. The lights pose itself is within a fraction of a pixel; a
+    /// fringe pose with slipped integers or a diverged fit is not.
+    pub max_light_error_px: f64,
+    /// Lowest camera height above the target plane accepted, metres.
+    pub min_height: f64,
+}
+
+impl Default for EstimatorOptions {
+    fn default() -> Self {
+        EstimatorOptions {
+            lights: LightOptions::default(),
+            max_light_error_px: 5.0,
+            min_height: 0.02,
+        }
+    }
+}
+
+/// The method-specific part of the pipeline.
+enum Solver {
+    Lights,
+    Thesis(Box<ThesisSolver>),
+    Moire(Box<MoireSolver>),
+}
+
+impl Solver {
+    fn lose(&mut self) {
+        match self {
+            Solver::Lights => {}
+            Solver::Thesis(s) => s.lose(),
+            Solver::Moire(s) => s.lose(),
+        }
+    }
+}
+
+/// Frames in, estimates out, for one camera, target and method. Keeps the light
+/// stage's buffers and the solver's tracking state between frames: feed it the frames
+/// of one stream in order.
+pub struct Estimator {
+    camera: Camera,
+    target: Target,
+    method: Method,
+    options: EstimatorOptions,
+    finder: LightFinder,
+    solver: Solver,
+    /// The previous frame gave a fix (for `reacquired` of the lights method).
+    had_fix: bool,
+    last_lights: Option<LightSet>,
+}
+
+impl Estimator {
+    pub fn new(camera: Camera, target: Target, method: Method, options: EstimatorOptions) -> Self {
+        let solver = match method {
+            Method::Lights => Solver::Lights,
+            Method::Thesis => {
+                Solver::Thesis(Box::new(ThesisSolver::new(camera.clone(), target.clone())))
+            }
+            Method::Moire => {
+                Solver::Moire(Box::new(MoireSolver::new(camera.clone(), target.clone())))
+            }
+        };
+        Estimator {
+            finder: LightFinder::new(options.lights),
+            camera,
+            target,
+            method,
+            options,
+            solver,
+            had_fix: false,
+            last_lights: None,
+        }
+    }
+
+    pub fn method(&self) -> Method {
+        self.method
+    }
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+    pub fn target(&self) -> &Target {
+        &self.target
+    }
+
+    /// The lights of the last frame, when the light stage found them.
+    pub fn last_lights(&self) -> Option<&LightSet> {
+        self.last_lights.as_ref()
+    }
+
+    /// Forget the tracking state (a new stream, a gap): the next fix re-acquires.
+    pub fn reset(&mut self) {
+        self.solver.lose();
+        self.had_fix = false;
+    }
+
+    /// Estimates the pose of one frame. `reference` is an external pose for this frame
+    /// (as the thesis used Vicon); the fringe solvers use it only on (re-)acquisition.
+    pub fn estimate(&mut self, image: &RgbImage, t_ns: u64, reference: Option<&Pose>) -> Estimate {
+        let result = self.run(image, t_ns, reference);
+        if result.is_err() {
+            self.solver.lose();
+        }
+        self.had_fix = result.is_ok();
+        result
+    }
+
+    fn run(&mut self, image: &RgbImage, t_ns: u64, reference: Option<&Pose>) -> Estimate {
+        self.last_lights = None;
+        if image.width() != self.camera.width() as usize
+            || image.height() != self.camera.height() as usize
+        {
+            return Err(Reason::BadFrame);
+        }
+        let lights = self.finder.find(image, &self.camera, &self.target)?;
+        self.last_lights = Some(lights);
+        let fit = lights.fit;
+        self.sane(&fit.pose, &lights)?;
+        let fix = match &mut self.solver {
+            Solver::Lights => Fix {
+                pose: fit.pose,
+                uncertainty: fit.uncertainty,
+                integers: IntegerSource::NotUsed,
+                reacquired: !self.had_fix,
+            },
+            Solver::Thesis(s) => s.solve(&observation(image, &lights, t_ns), reference)?,
+            Solver::Moire(s) => s.solve(&observation(image, &lights, t_ns), reference)?,
+        };
+        self.sane(&fix.pose, &lights)?;
+        Ok(fix)
+    }
+
+    /// The checks every returned pose passes.
+    fn sane(&self, pose: &Pose, lights: &LightSet) -> Result<(), Reason> {
+        if !pose.is_finite() || pose.position.z < self.options.min_height {
+            return Err(Reason::FitFailed);
+        }
+        for (w, px) in self.target.light_positions().iter().zip(&lights.pixels) {
+            let p = pose.target_to_camera(&Vector3::new(w.x, w.y, 0.0));
+            match self.camera.project(&p) {
+                Some(q) if (q - px).norm() <= self.options.max_light_error_px => {}
+                _ => return Err(Reason::FitFailed),
+            }
+        }
+        Ok(())
+    }
+}
+
+fn observation<'a>(image: &RgbImage<'a>, lights: &LightSet, t_ns: u64) -> Observation<'a> {
+    Observation {
+        image: *image,
+        lights: lights.pixels,
+        lights_pose: lights.fit.pose,
+        lights_rms_px: lights.fit.rms_px,
+        t_ns,
+    }
+}

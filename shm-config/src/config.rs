@@ -1,0 +1,420 @@
+//! The system config: one TOML file describes the whole process set.
+//!
+//! Every process (launcher, frame source, estimator, monitor) reads the same file, so
+//! they agree on service limits and on the prefix by construction. Unknown keys are
+//! errors (a misspelt `fsp = 20` must not silently run at the recorded rate), and so
+//! are bad values; both messages name the key.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::messages::PixelFormat;
+use crate::names::Prefix;
+
+/// The config `groundstation demo` and the tests start from (no paths in it).
+pub const EMBEDDED_DEFAULT: &str = include_str!("default.toml");
+
+/// Why a config could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("config {origin}: {message}")]
+    Parse { origin: String, message: String },
+    #[error("config {origin}: `{key}` {why}")]
+    Invalid {
+        origin: String,
+        key: &'static str,
+        why: String,
+    },
+}
+
+/// The whole process set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SystemConfig {
+    /// Prefix of every service and shared-memory file of this set; `--prefix` overrides.
+    #[serde(default = "default_prefix")]
+    pub prefix: String,
+    #[serde(default)]
+    pub services: ServiceLimits,
+    #[serde(default)]
+    pub calibration: Calibration,
+    pub source: SourceConfig,
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+    #[serde(default)]
+    pub budgets: Budgets,
+    #[serde(default)]
+    pub monitor: MonitorConfig,
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+}
+
+fn default_prefix() -> String {
+    crate::names::DEFAULT_PREFIX.to_string()
+}
+
+/// Sizes and queue depths of the services (the QoS every process opens them with).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServiceLimits {
+    /// Largest frame payload, bytes (640 x 480 RGB8 = 921600).
+    pub max_frame_bytes: usize,
+    /// Frames a late subscriber gets on connecting (0: only new frames).
+    pub frame_history: usize,
+    /// Frames queued per subscriber; the oldest is overwritten when full, so a slow
+    /// subscriber never blocks the source.
+    pub frame_subscriber_buffer: usize,
+    /// Poses, references and commands queued per subscriber.
+    pub message_subscriber_buffer: usize,
+    /// Most subscribers of one service (estimator, monitor, recorder, tools).
+    pub max_subscribers: usize,
+    /// Most publishers of one service.
+    pub max_publishers: usize,
+}
+
+impl Default for ServiceLimits {
+    fn default() -> Self {
+        Self {
+            max_frame_bytes: 640 * 480 * 3,
+            frame_history: 0,
+            frame_subscriber_buffer: 4,
+            message_subscriber_buffer: 256,
+            max_subscribers: 8,
+            max_publishers: 2,
+        }
+    }
+}
+
+/// Camera and target files; absent means the estimator's embedded defaults
+/// (eyecam 640x480, the thesis target).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Calibration {
+    pub camera: Option<PathBuf>,
+    pub target: Option<PathBuf>,
+}
+
+/// Where frames come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum SourceConfig {
+    /// A directory of PNG frames (`DIR/frames/*.png`, optional `DIR/truth.csv`).
+    Replay {
+        dir: PathBuf,
+        /// Fixed rate; absent: the recorded rate (truth.csv `t_ns`), else 20 Hz.
+        #[serde(default)]
+        fps: Option<f64>,
+        #[serde(default, rename = "loop")]
+        looping: bool,
+        /// Decode everything first, then publish back-to-back, one frame in flight.
+        #[serde(default)]
+        as_fast_as_possible: bool,
+        /// Publish truth.csv poses on the reference service.
+        #[serde(default = "yes")]
+        publish_truth: bool,
+    },
+    /// An MCAP recording.
+    Mcap {
+        file: PathBuf,
+        #[serde(default)]
+        fps: Option<f64>,
+        #[serde(default, rename = "loop")]
+        looping: bool,
+    },
+    /// The synthetic camera rendering a scenario.
+    Synth {
+        scenario: PathBuf,
+        #[serde(default = "default_fps")]
+        fps: f64,
+    },
+    /// A V4L2 camera.
+    V4l {
+        device: PathBuf,
+        width: u32,
+        height: u32,
+        #[serde(default = "default_fps")]
+        fps: f64,
+        #[serde(default = "default_pixel_format")]
+        pixel_format: String,
+    },
+}
+
+fn yes() -> bool {
+    true
+}
+fn default_fps() -> f64 {
+    20.0
+}
+fn default_pixel_format() -> String {
+    "yuyv".to_string()
+}
+
+/// The estimator process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// thesis, lights or moire.
+    pub method: String,
+    /// Hand reference poses to the estimator (to seed fringe integers, as the thesis
+    /// used Vicon).
+    pub use_reference: bool,
+    /// A reference further than this from the frame's capture time is not used, ns.
+    pub reference_max_age_ns: u64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            method: "moire".to_string(),
+            use_reference: false,
+            reference_max_age_ns: 25_000_000,
+        }
+    }
+}
+
+/// Latency budgets the monitor reports against, ns.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Budgets {
+    pub capture_to_pose_ns: u64,
+    pub estimate_ns: u64,
+}
+
+impl Default for Budgets {
+    fn default() -> Self {
+        Self {
+            capture_to_pose_ns: 2_000_000,
+            estimate_ns: 1_500_000,
+        }
+    }
+}
+
+/// The latency monitor (`perf monitor`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MonitorConfig {
+    pub enabled: bool,
+    /// Seconds between printed summaries.
+    pub report_period_s: f64,
+}
+
+impl Default for MonitorConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            report_period_s: 1.0,
+        }
+    }
+}
+
+/// How the launcher restarts and stops its processes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    /// First restart delay, doubled after each crash up to `restart_backoff_max_ms`.
+    pub restart_backoff_ms: u64,
+    pub restart_backoff_max_ms: u64,
+    /// A process that ran this long is considered healthy again (backoff resets).
+    pub healthy_after_ms: u64,
+    /// Crashes after which the launcher gives up on a process (0: never).
+    pub max_restarts: u32,
+    /// Time a process gets to exit after SIGTERM before SIGKILL.
+    pub shutdown_grace_ms: u64,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            restart_backoff_ms: 100,
+            restart_backoff_max_ms: 5_000,
+            healthy_after_ms: 10_000,
+            max_restarts: 20,
+            shutdown_grace_ms: 3_000,
+        }
+    }
+}
+
+impl SystemConfig {
+    /// Reads and checks a config file; relative paths in it are resolved against
+    /// the file's directory.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut cfg = Self::from_toml_str(&text, &path.display().to_string())?;
+        if let Some(dir) = path.parent() {
+            cfg.resolve_paths(dir);
+        }
+        Ok(cfg)
+    }
+
+    /// Parses and checks a config; `origin` names it in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        cfg.validate(origin)?;
+        Ok(cfg)
+    }
+
+    /// The embedded default (replay of `dir`).
+    pub fn embedded_default() -> Self {
+        Self::from_toml_str(EMBEDDED_DEFAULT, "<embedded default>")
+            .expect("the embedded default config is valid (tested)")
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// The validated prefix.
+    pub fn prefix(&self) -> Prefix {
+        Prefix::new(&self.prefix).unwrap_or_default()
+    }
+
+    /// Makes the relative paths of the config relative to `dir`.
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        let fix = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = dir.join(&*p);
+            }
+        };
+        if let Some(p) = self.calibration.camera.as_mut() {
+            fix(p)
+        }
+        if let Some(p) = self.calibration.target.as_mut() {
+            fix(p)
+        }
+        match &mut self.source {
+            SourceConfig::Replay { dir: d, .. } => fix(d),
+            SourceConfig::Mcap { file, .. } => fix(file),
+            SourceConfig::Synth { scenario, .. } => fix(scenario),
+            SourceConfig::V4l { .. } => {}
+        }
+    }
+
+    fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |key: &'static str, why: String| ConfigError::Invalid {
+            origin: origin.to_string(),
+            key,
+            why,
+        };
+        Prefix::new(&self.prefix).map_err(|e| bad("prefix", e.why.to_string()))?;
+        let s = &self.services;
+        if s.max_frame_bytes == 0 || s.max_frame_bytes > 64 << 20 {
+            return Err(bad(
+                "services.max_frame_bytes",
+                format!("must be 1..=67108864, got {}", s.max_frame_bytes),
+            ));
+        }
+        let positive = [
+            (
+                "services.frame_subscriber_buffer",
+                s.frame_subscriber_buffer,
+            ),
+            (
+                "services.message_subscriber_buffer",
+                s.message_subscriber_buffer,
+            ),
+            ("services.max_subscribers", s.max_subscribers),
+            ("services.max_publishers", s.max_publishers),
+        ];
+        for (key, v) in positive {
+            if v == 0 || v > 4096 {
+                return Err(bad(key, format!("must be 1..=4096, got {v}")));
+            }
+        }
+        if s.frame_history > s.frame_subscriber_buffer {
+            return Err(bad(
+                "services.frame_history",
+                format!(
+                    "({}) cannot exceed services.frame_subscriber_buffer ({})",
+                    s.frame_history, s.frame_subscriber_buffer
+                ),
+            ));
+        }
+        let fps_ok = |f: f64| f.is_finite() && f > 0.0 && f <= 10_000.0;
+        match &self.source {
+            SourceConfig::Replay { fps: Some(f), .. } | SourceConfig::Mcap { fps: Some(f), .. }
+                if !fps_ok(*f) =>
+            {
+                return Err(bad("source.fps", format!("must be in (0, 10000], got {f}")));
+            }
+            SourceConfig::Synth { fps, .. } if !fps_ok(*fps) => {
+                return Err(bad(
+                    "source.fps",
+                    format!("must be in (0, 10000], got {fps}"),
+                ));
+            }
+            SourceConfig::V4l {
+                width,
+                height,
+                fps,
+                pixel_format,
+                ..
+            } => {
+                if !fps_ok(*fps) {
+                    return Err(bad(
+                        "source.fps",
+                        format!("must be in (0, 10000], got {fps}"),
+                    ));
+                }
+                let fmt: PixelFormat = pixel_format
+                    .parse()
+                    .map_err(|e: String| bad("source.pixel_format", e))?;
+                let bytes = (*width as usize) * (*height as usize) * fmt.bytes_per_pixel();
+                if *width == 0 || *height == 0 || bytes > s.max_frame_bytes {
+                    return Err(bad(
+                        "source.width",
+                        format!(
+                            "{width}x{height} {} needs {bytes} bytes, services.max_frame_bytes is {}",
+                            fmt.name(),
+                            s.max_frame_bytes
+                        ),
+                    ));
+                }
+            }
+            _ => {}
+        }
+        if !matches!(
+            self.estimator.method.as_str(),
+            "thesis" | "lights" | "moire"
+        ) {
+            return Err(bad(
+                "estimator.method",
+                format!(
+                    "must be thesis, lights or moire, got `{}`",
+                    self.estimator.method
+                ),
+            ));
+        }
+        if !(self.monitor.report_period_s.is_finite() && self.monitor.report_period_s > 0.0) {
+            return Err(bad(
+                "monitor.report_period_s",
+                format!("must be > 0, got {}", self.monitor.report_period_s),
+            ));
+        }
+        let sup = &self.supervisor;
+        if sup.restart_backoff_ms == 0 || sup.restart_backoff_ms > sup.restart_backoff_max_ms {
+            return Err(bad(
+                "supervisor.restart_backoff_ms",
+                format!(
+                    "must be 1..=restart_backoff_max_ms ({}), got {}",
+                    sup.restart_backoff_max_ms, sup.restart_backoff_ms
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,153 @@
+//! One process set, from its config to a clean shutdown.
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use shm_config::{Bus, SourceConfig, SystemConfig};
+
+use crate::binaries;
+use crate::collector::Collector;
+use crate::supervisor::{Role, Spec, Stop, Supervisor};
+
+/// Options of one run beyond the config.
+pub struct LaunchOptions {
+    /// Start `perf monitor` (if built) even when the config disables it; `false`
+    /// follows the config.
+    pub monitor: bool,
+    /// After the source finished, wait this long for the last poses.
+    pub linger: Duration,
+}
+
+/// What a run leaves for the summary.
+pub struct Outcome {
+    pub collector: Collector,
+    pub restarts: u32,
+    pub interrupted: bool,
+}
+
+/// Writes the effective config where every child reads it (so all agree).
+fn write_effective(cfg: &SystemConfig) -> anyhow::Result<PathBuf> {
+    let mut cfg = cfg.clone();
+    // Children read it from the temp dir: no path may stay relative.
+    if let Ok(cwd) = std::env::current_dir() {
+        cfg.resolve_paths(&cwd);
+    }
+    let path = std::env::temp_dir().join(format!(
+        "groundstation-{}-{}.toml",
+        cfg.prefix,
+        std::process::id()
+    ));
+    std::fs::write(&path, cfg.to_toml_string())
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+fn source_spec(cfg: &SystemConfig, cfg_path: &Path) -> anyhow::Result<Spec> {
+    let common: Vec<OsString> = vec![
+        "--config".into(),
+        cfg_path.into(),
+        "--prefix".into(),
+        cfg.prefix.clone().into(),
+    ];
+    match &cfg.source {
+        SourceConfig::Replay { .. } => {
+            let mut args = common;
+            args.push("--wait-for-estimator".into());
+            Ok(Spec {
+                name: "replay".into(),
+                program: binaries::require("replay")?,
+                args,
+                role: Role::Source,
+            })
+        }
+        other => anyhow::bail!(
+            "source kind {other:?} has no publisher process yet; use kind = \"replay\" \
+             (for a synth scenario: `groundstation demo --scenario FILE` renders it first)"
+        ),
+    }
+}
+
+/// Runs the set until its source finishes, a process is given up on, or SIGINT/SIGTERM.
+pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> {
+    let prefix = cfg.prefix();
+    // Leftovers of an earlier set with this prefix that was killed.
+    let stale = shm_config::bus::cleanup_dead_nodes(&prefix)?;
+    if stale.alive > 0 {
+        anyhow::bail!(
+            "a process set with prefix `{prefix}` is already running ({} nodes); pick another --prefix",
+            stale.alive
+        );
+    }
+    shm_config::bus::remove_leftover_files(&prefix);
+    let cfg_path = write_effective(cfg)?;
+    let source = source_spec(cfg, &cfg_path)?;
+    let estimator = binaries::require("estimator")?;
+    let bus = Bus::new(&prefix, &cfg.services, "launcher")?;
+    let mut collector = Collector::new(&bus)?;
+    let mut sup = Supervisor::new(&cfg.supervisor, &prefix);
+    let with_cfg = |sub: &[&str]| -> Vec<OsString> {
+        let mut v: Vec<OsString> = sub.iter().map(OsString::from).collect();
+        v.extend(["--config".into(), cfg_path.clone().into_os_string()]);
+        v.extend(["--prefix".into(), OsString::from(prefix.as_str())]);
+        v
+    };
+    sup.start(Spec {
+        name: "estimator".into(),
+        program: estimator,
+        args: with_cfg(&["run"]),
+        role: Role::Service,
+    })?;
+    if cfg.monitor.enabled || opts.monitor {
+        match binaries::optional("perf") {
+            Some(perf) => sup.start(Spec {
+                name: "monitor".into(),
+                program: perf,
+                args: with_cfg(&["monitor"]),
+                role: Role::Service,
+            })?,
+            None => eprintln!("groundstation: `perf` not built; running without the monitor"),
+        }
+    }
+    sup.start(source)?;
+    eprintln!("groundstation: process set `{prefix}` up: {:?}", sup.pids());
+
+    let mut interrupted = false;
+    let mut finished_at: Option<Instant> = None;
+    loop {
+        // The supervisor's tick; SIGINT/SIGTERM end the wait early with an error.
+        if bus.node().wait(Duration::from_millis(20)).is_err() {
+            interrupted = true;
+            break;
+        }
+        collector.drain();
+        match sup.poll() {
+            Some(Stop::SourceFinished) => finished_at = finished_at.or(Some(Instant::now())),
+            Some(Stop::GaveUp) => break,
+            None => {}
+        }
+        if finished_at.is_some_and(|t| t.elapsed() >= opts.linger) {
+            break;
+        }
+    }
+    sup.shutdown();
+    collector.drain();
+    let restarts = sup.restarts;
+    let _ = std::fs::remove_file(&cfg_path);
+    let outcome = Outcome {
+        collector,
+        restarts,
+        interrupted,
+    };
+    drop(bus);
+    Ok(outcome)
+}
+
+/// Removes what the set left in shared memory (call after [`run`] returned and its
+/// ports were dropped).
+pub fn clean(cfg: &SystemConfig) -> anyhow::Result<usize> {
+    let prefix = cfg.prefix();
+    shm_config::bus::cleanup_dead_nodes(&prefix)?;
+    Ok(shm_config::bus::remove_leftover_files(&prefix))
+}
