@@ -18,6 +18,8 @@ pub struct LaunchOptions {
     pub monitor: bool,
     /// After the source finished, wait this long for the last poses.
     pub linger: Duration,
+    /// Stop the set after this long, as on SIGTERM.
+    pub stop_after: Option<Duration>,
 }
 
 /// What a run leaves for the summary.
@@ -73,14 +75,17 @@ fn source_spec(cfg: &SystemConfig, cfg_path: &Path) -> anyhow::Result<Spec> {
 pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> {
     let prefix = cfg.prefix();
     // Leftovers of an earlier set with this prefix that was killed.
-    let stale = shm_config::bus::cleanup_dead_nodes(&prefix)?;
-    if stale.alive > 0 {
+    shm_config::bus::cleanup_dead_nodes(&prefix)?;
+    // Observers (a monitor, a test) may attach first; a second set may not.
+    let running: Vec<_> = shm_config::bus::alive_nodes(&prefix)?
+        .into_iter()
+        .filter(|(name, _)| matches!(name.as_str(), "launcher" | "estimator" | "replay"))
+        .collect();
+    if !running.is_empty() {
         anyhow::bail!(
-            "a process set with prefix `{prefix}` is already running ({} nodes); pick another --prefix",
-            stale.alive
+            "a process set with prefix `{prefix}` is already running ({running:?}); pick another --prefix"
         );
     }
-    shm_config::bus::remove_leftover_files(&prefix);
     let cfg_path = write_effective(cfg)?;
     let source = source_spec(cfg, &cfg_path)?;
     let estimator = binaries::require("estimator")?;
@@ -115,7 +120,11 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
 
     let mut interrupted = false;
     let mut finished_at: Option<Instant> = None;
+    let started = Instant::now();
     loop {
+        if opts.stop_after.is_some_and(|d| started.elapsed() >= d) {
+            break;
+        }
         // The supervisor's tick; SIGINT/SIGTERM end the wait early with an error.
         if bus.node().wait(Duration::from_millis(20)).is_err() {
             interrupted = true;
@@ -146,8 +155,18 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
 
 /// Removes what the set left in shared memory (call after [`run`] returned and its
 /// ports were dropped).
+/// Files are removed only when no node of the set is alive any more: an observer
+/// still attached (a monitor, a test) owns its part and removes it when it leaves.
 pub fn clean(cfg: &SystemConfig) -> anyhow::Result<usize> {
     let prefix = cfg.prefix();
     shm_config::bus::cleanup_dead_nodes(&prefix)?;
+    let alive = shm_config::bus::alive_nodes(&prefix)?;
+    if !alive.is_empty() {
+        eprintln!(
+            "groundstation: {} observer node(s) of `{prefix}` still attached; leaving their files",
+            alive.len()
+        );
+        return Ok(0);
+    }
     Ok(shm_config::bus::remove_leftover_files(&prefix))
 }

@@ -42,6 +42,9 @@ enum Cmd {
         /// Print the accuracy and latency summary at the end.
         #[arg(long)]
         summary: bool,
+        /// Stop after this many seconds (as on Ctrl-C).
+        #[arg(long = "for", value_name = "SECONDS")]
+        run_for: Option<f64>,
     },
     /// Render the demo flight, run the whole set on it, print accuracy and latency.
     Demo {
@@ -89,13 +92,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             prefix,
             no_monitor,
             summary,
+            run_for,
         } => {
             let mut cfg = SystemConfig::load(&config)?;
             if let Some(p) = prefix {
                 cfg.prefix = p.to_string();
             }
             cfg.monitor.enabled &= !no_monitor;
-            launch_and_report(&cfg, summary)
+            let stop_after = match run_for {
+                Some(s) if s.is_finite() && s > 0.0 => Some(Duration::from_secs_f64(s)),
+                Some(s) => anyhow::bail!("--for must be > 0 seconds, got {s}"),
+                None => None,
+            };
+            launch_and_report(&cfg, summary, stop_after)
         }
         Cmd::Demo {
             frames,
@@ -120,12 +129,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if let SourceConfig::Replay { dir, .. } = &cfg.source {
                 eprintln!("groundstation: demo on {}", dir.display());
             }
-            launch_and_report(&cfg, true)
+            launch_and_report(&cfg, true, None)
         }
         Cmd::Clean { prefix } => {
             let cleaned = shm_config::bus::cleanup_dead_nodes(&prefix)?;
             if cleaned.alive > 0 {
-                anyhow::bail!("{} nodes of `{prefix}` are alive; stop them first", cleaned.alive);
+                anyhow::bail!(
+                    "{} nodes of `{prefix}` are alive; stop them first",
+                    cleaned.alive
+                );
             }
             let n = shm_config::bus::remove_leftover_files(&prefix);
             eprintln!(
@@ -137,10 +149,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn launch_and_report(cfg: &SystemConfig, summary: bool) -> anyhow::Result<()> {
+fn launch_and_report(
+    cfg: &SystemConfig,
+    summary: bool,
+    stop_after: Option<Duration>,
+) -> anyhow::Result<()> {
     let opts = launch::LaunchOptions {
         monitor: false,
         linger: Duration::from_millis(500),
+        stop_after,
     };
     let outcome = launch::run(cfg, &opts)?;
     if summary {

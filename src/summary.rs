@@ -42,6 +42,9 @@ fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
     2.0 * dot.min(1.0).acos()
 }
 
+/// The two stamps bounding a stage of a pose message.
+type StagePair = fn(&PoseMsg) -> (u64, u64);
+
 /// The summary text.
 pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
     let mut out = String::new();
@@ -76,7 +79,7 @@ pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
     out += "\n";
     out += &line("attitude error", spread(att_deg), "deg");
     out += "\nlatency (monotonic clock):\n";
-    let ms = |f: fn(&PoseMsg) -> (u64, u64)| {
+    let ms = |f: StagePair| {
         spread(
             poses
                 .iter()
@@ -86,12 +89,20 @@ pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
                 .collect(),
         )
     };
-    let stages: [(&str, fn(&PoseMsg) -> (u64, u64)); 6] = [
-        ("capture -> frame sent", |p| (p.capture_ns, p.frame_publish_ns)),
-        ("frame sent -> received", |p| (p.frame_publish_ns, p.receive_ns)),
-        ("received -> estimate", |p| (p.receive_ns, p.estimate_start_ns)),
+    let stages: [(&str, StagePair); 6] = [
+        ("capture -> frame sent", |p| {
+            (p.capture_ns, p.frame_publish_ns)
+        }),
+        ("frame sent -> received", |p| {
+            (p.frame_publish_ns, p.receive_ns)
+        }),
+        ("received -> estimate", |p| {
+            (p.receive_ns, p.estimate_start_ns)
+        }),
         ("estimate", |p| (p.estimate_start_ns, p.estimate_end_ns)),
-        ("estimate -> pose sent", |p| (p.estimate_end_ns, p.publish_ns)),
+        ("estimate -> pose sent", |p| {
+            (p.estimate_end_ns, p.publish_ns)
+        }),
         ("capture -> pose sent", |p| (p.capture_ns, p.publish_ns)),
     ];
     for (name, f) in stages {

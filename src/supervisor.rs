@@ -186,11 +186,20 @@ fn spawn(spec: &Spec) -> anyhow::Result<Child> {
         .args(&spec.args)
         .process_group(0)
         .spawn()
-        .map_err(|e| anyhow::anyhow!("cannot start {} ({}): {e}", spec.name, spec.program.display()))
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "cannot start {} ({}): {e}",
+                spec.name,
+                spec.program.display()
+            )
+        })
 }
 
 fn crashed(p: &mut Proc, status: ExitStatus, cfg: &SupervisorConfig, now: Instant) {
-    eprintln!("groundstation: {} exited unexpectedly ({status})", p.spec.name);
+    eprintln!(
+        "groundstation: {} exited unexpectedly ({status})",
+        p.spec.name
+    );
     if now.duration_since(p.started) >= Duration::from_millis(cfg.healthy_after_ms) {
         p.backoff = Duration::from_millis(cfg.restart_backoff_ms);
     }
@@ -207,7 +216,10 @@ fn crashed_to_start(p: &mut Proc, cfg: &SupervisorConfig, now: Instant) {
         p.gave_up = true;
         return;
     }
-    eprintln!("groundstation: restarting {} in {:?}", p.spec.name, p.backoff);
+    eprintln!(
+        "groundstation: restarting {} in {:?}",
+        p.spec.name, p.backoff
+    );
     p.restart_at = Some(now + p.backoff);
     p.backoff = (p.backoff * 2).min(Duration::from_millis(cfg.restart_backoff_max_ms));
 }

@@ -64,6 +64,7 @@ fn frame_time_percentiles(_: &mut Criterion) {
     };
     let mut r = renderer();
     let mut out = vec![0u8; r.frame_bytes()];
+    let cpu0 = process_cpu_s();
     let mut times: Vec<f64> = (0..scenario.frames.min(300))
         .map(|f| {
             let pose = scenario.pose(f);
@@ -72,6 +73,9 @@ fn frame_time_percentiles(_: &mut Criterion) {
             t0.elapsed().as_secs_f64() * 1e3
         })
         .collect();
+    let cpu = process_cpu_s()
+        .zip(cpu0)
+        .map(|(b, a)| (b - a) * 1e3 / times.len() as f64);
     times.sort_by(f64::total_cmp);
     let pick = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
     println!(
@@ -82,6 +86,19 @@ fn frame_time_percentiles(_: &mut Criterion) {
         pick(0.99),
         pick(1.0)
     );
+    if let Some(cpu) = cpu {
+        // On a shared machine wall time includes waiting for the CPU; this does not.
+        println!("  CPU time (all threads): {cpu:.2} ms per frame");
+    }
+}
+
+/// User + system CPU time of this process, s (Linux /proc; USER_HZ = 100).
+fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 criterion_group!(benches, bench_poses, frame_time_percentiles);

@@ -141,10 +141,7 @@ fn wait_for_estimator(opts: &ReplayOptions, bus: &Bus, outlet: &FrameOutlet) -> 
 }
 
 /// The frames of every pass, in order, until `max_frames`.
-fn schedule(
-    opts: &ReplayOptions,
-    n: usize,
-) -> impl Iterator<Item = (u64, usize, bool)> + '_ {
+fn schedule(opts: &ReplayOptions, n: usize) -> impl Iterator<Item = (u64, usize, bool)> + '_ {
     let passes = if opts.looping { u64::MAX } else { 1 };
     (0..passes)
         .flat_map(move |pass| (0..n).map(move |i| (pass, i, pass > 0 && i == 0)))
@@ -213,6 +210,9 @@ fn account(stats: &mut ReplayStats, sent: Sent) {
     }
 }
 
+/// A frame decoded ahead: width, height, packed RGB8.
+type Decoded = (u32, u32, Vec<u8>);
+
 fn fast(
     opts: &ReplayOptions,
     bus: &Bus,
@@ -221,7 +221,7 @@ fn fast(
     stats: &mut ReplayStats,
 ) -> anyhow::Result<()> {
     // Decode everything first: the loop below only copies.
-    let decoded: Vec<Result<(u32, u32, Vec<u8>), DecodeError>> = rec
+    let decoded: Vec<Result<Decoded, DecodeError>> = rec
         .frames
         .iter()
         .map(|f| {

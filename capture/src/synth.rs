@@ -23,7 +23,8 @@
 //! pose. Faults still follow the scenario's schedule.
 //!
 //! [`record`] writes `DIR/frames/NNNNNN.png` and `DIR/truth.csv` exactly as in
-//! `shared/samples` (header `frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw`).
+//! `shared/samples` (header `frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw`);
+//! [`record_to`] can also (or instead) write an MCAP file for Foxglove.
 
 use crate::render::{Fault, FrameKind, RenderError, Renderer};
 use crate::scenario::{FaultSchedule, Scenario};
@@ -55,6 +56,8 @@ pub enum SynthError {
     },
     #[error("cannot encode {path}: {message}")]
     Png { path: PathBuf, message: String },
+    #[error("cannot record MCAP {path}: {message}")]
+    Mcap { path: PathBuf, message: String },
 }
 
 /// A per-frame pose supplier: `(frame, t_ns) -> pose`.
@@ -161,6 +164,22 @@ impl SynthSource {
     }
 }
 
+/// Parses `x,y,z,roll,pitch,yaw` (m, rad; the conventions' angles) into a pose.
+pub fn parse_pose(text: &str) -> Result<Pose, String> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{text}`: {e}; expected x,y,z,roll,pitch,yaw"))?;
+    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+        return Err(format!(
+            "`{text}`: expected six finite numbers x,y,z,roll,pitch,yaw (m, rad)"
+        ));
+    }
+    let p = nalgebra::Vector3::new(v[0], v[1], v[2]);
+    Ok(Pose::from_rpy(p, v[3], v[4], v[5]))
+}
+
 /// The header of truth.csv.
 pub const TRUTH_HEADER: &str = "frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw";
 
@@ -210,27 +229,34 @@ pub fn record(
     source: &mut SynthSource,
     dir: &Path,
     frames: u64,
+    progress: impl FnMut(&FrameInfo),
+) -> Result<RecordSummary, SynthError> {
+    record_to(source, Some(dir), None, frames, progress)
+}
+
+/// Where a recording goes: a samples-style directory, an MCAP file, or both.
+/// The MCAP file holds `/camera/image` (foxglove.RawImage, rgb8) and `/reference`
+/// (the truth, foxglove.PoseInFrame), stamped with the frames' `t_ns`, written by
+/// the recorder of [`crate::record`] so Foxglove and the MCAP replay read it.
+pub fn record_to(
+    source: &mut SynthSource,
+    dir: Option<&Path>,
+    mcap: Option<&Path>,
+    frames: u64,
     mut progress: impl FnMut(&FrameInfo),
 ) -> Result<RecordSummary, SynthError> {
-    let frames_dir = dir.join("frames");
-    std::fs::create_dir_all(&frames_dir).map_err(|source| SynthError::Io {
-        path: frames_dir.clone(),
-        source,
-    })?;
-    let truth_path = dir.join("truth.csv");
-    let io = |source| SynthError::Io {
-        path: truth_path.clone(),
-        source,
-    };
-    let mut truth = std::io::BufWriter::new(std::fs::File::create(&truth_path).map_err(io)?);
-    writeln!(truth, "{TRUTH_HEADER}").map_err(io)?;
+    let mut samples = dir.map(SamplesWriter::create).transpose()?;
+    let mut mcap = mcap.map(McapWriter::create).transpose()?;
     let mut buf = vec![0u8; source.frame_bytes()];
     let mut summary = RecordSummary::default();
     for _ in 0..frames {
         let info = source.next_frame(&mut buf)?;
-        let png = frames_dir.join(format!("{:06}.png", info.frame));
-        write_png(&png, source.width(), source.height(), &buf)?;
-        writeln!(truth, "{}", truth_row(&info)).map_err(io)?;
+        if let Some(w) = &mut samples {
+            w.write(&info, source.width(), source.height(), &buf)?;
+        }
+        if let Some(m) = &mut mcap {
+            m.write(&info, source.width(), source.height(), &buf)?;
+        }
         summary.frames += 1;
         summary.kinds[FrameKind::ALL
             .iter()
@@ -238,6 +264,135 @@ pub fn record(
             .unwrap_or(0)] += 1;
         progress(&info);
     }
-    truth.flush().map_err(io)?;
+    if let Some(w) = samples {
+        w.finish()?;
+    }
+    if let Some(m) = mcap {
+        m.finish()?;
+    }
     Ok(summary)
+}
+
+/// `DIR/frames/NNNNNN.png` and `DIR/truth.csv`.
+struct SamplesWriter {
+    frames_dir: PathBuf,
+    truth_path: PathBuf,
+    truth: std::io::BufWriter<std::fs::File>,
+}
+
+impl SamplesWriter {
+    fn create(dir: &Path) -> Result<SamplesWriter, SynthError> {
+        let frames_dir = dir.join("frames");
+        std::fs::create_dir_all(&frames_dir).map_err(|source| SynthError::Io {
+            path: frames_dir.clone(),
+            source,
+        })?;
+        let truth_path = dir.join("truth.csv");
+        let io = |source| SynthError::Io {
+            path: truth_path.clone(),
+            source,
+        };
+        let mut truth = std::io::BufWriter::new(std::fs::File::create(&truth_path).map_err(io)?);
+        writeln!(truth, "{TRUTH_HEADER}").map_err(io)?;
+        Ok(SamplesWriter {
+            frames_dir,
+            truth_path,
+            truth,
+        })
+    }
+
+    fn io(&self, source: std::io::Error) -> SynthError {
+        SynthError::Io {
+            path: self.truth_path.clone(),
+            source,
+        }
+    }
+
+    fn write(&mut self, info: &FrameInfo, w: u32, h: u32, rgb: &[u8]) -> Result<(), SynthError> {
+        let png = self.frames_dir.join(format!("{:06}.png", info.frame));
+        write_png(&png, w, h, rgb)?;
+        writeln!(self.truth, "{}", truth_row(info)).map_err(|e| self.io(e))
+    }
+
+    fn finish(mut self) -> Result<(), SynthError> {
+        self.truth.flush().map_err(|e| self.io(e))
+    }
+}
+
+/// Frames and truth into an MCAP file.
+struct McapWriter {
+    path: PathBuf,
+    rec: crate::record::Recorder<std::io::BufWriter<std::fs::File>>,
+}
+
+impl McapWriter {
+    fn create(path: &Path) -> Result<McapWriter, SynthError> {
+        let file = std::fs::File::create(path).map_err(|source| SynthError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        // Stamps are the recording's t_ns (from 0), not a clock: no wall offset.
+        let rec = crate::record::Recorder::new(
+            std::io::BufWriter::new(file),
+            crate::record::Compression::Lz4,
+            0,
+        )
+        .map_err(|e| SynthError::Mcap {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Ok(McapWriter {
+            path: path.to_path_buf(),
+            rec,
+        })
+    }
+
+    fn err(&self, e: crate::record::RecordError) -> SynthError {
+        SynthError::Mcap {
+            path: self.path.clone(),
+            message: e.to_string(),
+        }
+    }
+
+    fn write(&mut self, info: &FrameInfo, w: u32, h: u32, rgb: &[u8]) -> Result<(), SynthError> {
+        use shm_config::messages::{FrameHeader, PixelFormat, ReferencePose, ReferenceSource};
+        let header = FrameHeader {
+            sequence: info.frame,
+            capture_ns: info.t_ns,
+            publish_ns: info.t_ns,
+            source_t_ns: info.t_ns,
+            source_index: info.frame,
+            width: w,
+            height: h,
+            stride: 3 * w,
+            pixel_format: PixelFormat::Rgb8 as u32,
+            ..FrameHeader::default()
+        };
+        self.rec
+            .write_frame(&header, rgb, info.t_ns)
+            .map_err(|e| self.err(e))?;
+        let p = info.pose.position;
+        let truth = ReferencePose {
+            sequence: info.frame,
+            t_ns: info.t_ns,
+            publish_ns: info.t_ns,
+            position: [p.x, p.y, p.z],
+            quaternion_wxyz: info.pose.wxyz(),
+            source: ReferenceSource::Truth as u32,
+            ..ReferencePose::default()
+        };
+        self.rec
+            .write_reference(&truth, info.t_ns)
+            .map_err(|e| self.err(e))
+    }
+
+    fn finish(self) -> Result<(), SynthError> {
+        let path = self.path.clone();
+        let (_, mut out) = self.rec.finish().map_err(|e| SynthError::Mcap {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        out.flush()
+            .map_err(|source| SynthError::Io { path, source })
+    }
 }

@@ -74,6 +74,33 @@ fn recordings_match_the_samples_format() {
 }
 
 #[test]
+fn mcap_recordings_hold_every_frame_and_its_truth() {
+    let s = scenario("seed = 2\nframes = 5\n[motion]\nkind = \"hover\"\n");
+    let want: Vec<u64> = (0..5).map(|f| s.t_ns(f)).collect();
+    let mut source = SynthSource::new(s).unwrap();
+    let path = temp_dir("mcap").with_extension("mcap");
+    let summary = synth::record_to(&mut source, None, Some(&path), 5, |_| {}).unwrap();
+    assert_eq!(summary.frames, 5);
+    let bytes = std::fs::read(&path).unwrap();
+    let (mut images, mut truths) = (Vec::new(), Vec::new());
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "/camera/image" => {
+                // A RawImage of 640x480 rgb8 carries the whole frame.
+                assert!(m.data.len() > 640 * 480 * 3, "{}", m.data.len());
+                images.push(m.log_time);
+            }
+            "/reference" => truths.push(m.log_time),
+            _ => {}
+        }
+    }
+    assert_eq!(images, want);
+    assert_eq!(truths, want);
+    std::fs::remove_file(&path).ok();
+}
+
+#[test]
 fn poses_fed_from_outside_are_rendered_and_reported() {
     let s = scenario("[motion]\nkind = \"hover\"\n");
     let cam = Camera::default_eyecam();

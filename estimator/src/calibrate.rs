@@ -95,6 +95,7 @@ impl Calibrator {
         let settings = DemodSettings {
             margin: self.margin + 0.75 * footprint,
             second_harmonic: true,
+            rulings: false,
         };
         let mut added = 0;
         for (i, s) in self.strips.iter().enumerate() {

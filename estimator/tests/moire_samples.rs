@@ -15,15 +15,7 @@ fn run(set: &str, solver_camera: &Camera) -> Option<Errors> {
     let dir = sample_dir(set)?;
     let target = Target::default_thesis();
     let mut finder = LightFinder::default();
-    let mut cfg = estimator::moire::MoireConfig::default();
-    if std::env::var("MOIRE_LOOSE").is_ok() {
-        cfg.max_sigma_position = 1.0;
-        cfg.max_sigma_tilt = 1.0;
-        cfg.max_sigma_yaw = 1.0;
-        cfg.max_strip_chi2 = 1e9;
-        cfg.max_lights_rms_px = 1e9;
-    }
-    let mut solver = MoireSolver::with_config(solver_camera.clone(), target.clone(), cfg);
+    let mut solver = MoireSolver::new(solver_camera.clone(), target.clone());
     let mut errs = Errors::default();
     let verbose = std::env::var("MOIRE_VERBOSE").is_ok();
     for row in read_truth(&dir) {

@@ -22,16 +22,30 @@ fn upsample(f: &RgbFrame, s: usize) -> RgbFrame {
 
 #[test]
 fn larger_sensor_modes_meet_the_bars() {
-    let Some(dir) = sample_dir("flight") else { return };
+    let Some(dir) = sample_dir("flight") else {
+        return;
+    };
     let base = Camera::default_eyecam();
     let target = Target::default_thesis();
-    let rows: Vec<TruthRow> = read_truth(&dir).into_iter().filter(|r| r.kind == "good").step_by(8).collect();
+    let rows: Vec<TruthRow> = read_truth(&dir)
+        .into_iter()
+        .filter(|r| r.kind == "good")
+        .step_by(8)
+        .collect();
     for s in [2usize, 3] {
-        let scaled = base.scaled_to(base.width() * s as u32, base.height() * s as u32).unwrap();
+        let scaled = base
+            .scaled_to(base.width() * s as u32, base.height() * s as u32)
+            .unwrap();
         // Replication puts original pixel centre u at s u + (s - 1) / 2.
         let shift = (s as f64 - 1.0) / 2.0;
         let (cu, cv) = scaled.principal_point();
-        let cam = scaled.with_intrinsics(scaled.focal(), (cu + shift, cv + shift), scaled.distortion()).unwrap();
+        let cam = scaled
+            .with_intrinsics(
+                scaled.focal(),
+                (cu + shift, cv + shift),
+                scaled.distortion(),
+            )
+            .unwrap();
         let mut solver = MoireSolver::new(cam.clone(), target.clone());
         let mut rng = Lcg(17);
         let mut errs = Errors::default();
@@ -59,9 +73,16 @@ fn larger_sensor_modes_meet_the_bars() {
         errs.print(&format!("flight at {}x{}", cam.width(), cam.height()));
         assert_eq!(errs.valid, errs.frames, "{}x", s);
         for k in 0..3 {
-            assert!(errs.max[k] <= 0.5e-3, "{s}x: position error {:.3} mm", errs.max[k] * 1e3);
+            assert!(
+                errs.max[k] <= 0.5e-3,
+                "{s}x: position error {:.3} mm",
+                errs.max[k] * 1e3
+            );
         }
-        assert!(errs.max[3].to_degrees() <= 0.03 && errs.max[4].to_degrees() <= 0.03, "{s}x: tilt");
+        assert!(
+            errs.max[3].to_degrees() <= 0.03 && errs.max[4].to_degrees() <= 0.03,
+            "{s}x: tilt"
+        );
         assert!(errs.max[5].to_degrees() <= 0.05, "{s}x: yaw");
     }
 }

@@ -48,12 +48,23 @@ fn run(set: &str, solver_camera: Camera, render_camera: &Camera, noise_px: f64) 
 }
 
 #[test]
-fn synthetic_lights_meet_the_bars() {
+fn noisy_lights_give_no_pose_beyond_the_bars() {
     for set in ["static", "flight"] {
         let cam = Camera::default_eyecam();
         let Some(e) = run(set, cam.clone(), &cam, 0.1) else {
             return;
         };
         e.print(set);
+        // `add_faulted` counted every pose beyond the bars.
+        assert_eq!(
+            e.faulted_wrong, 0,
+            "{set}: poses beyond the bars were given"
+        );
+        assert!(
+            e.valid * 3 >= e.frames,
+            "{set}: {}/{} valid",
+            e.valid,
+            e.frames
+        );
     }
 }

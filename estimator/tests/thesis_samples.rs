@@ -8,12 +8,15 @@
 
 use estimator::pnp::solve_planar;
 use estimator::thesis::ThesisSolver;
-use estimator::{find_lights, Camera, Estimate, IntegerSource, Observation, Pose, RgbFrame, Target};
+use estimator::{
+    find_lights, Camera, Estimate, IntegerSource, Observation, Pose, RgbFrame, Target,
+};
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 struct Truth {
     frame: usize,
@@ -57,7 +60,11 @@ fn decode(path: &Path) -> RgbFrame {
     let mut reader = decoder.read_info().expect("PNG header");
     let mut buf = vec![0; reader.output_buffer_size().expect("PNG size")];
     let info = reader.next_frame(&mut buf).expect("PNG data");
-    assert_eq!(info.color_type, png::ColorType::Rgb, "sample frames are RGB");
+    assert_eq!(
+        info.color_type,
+        png::ColorType::Rgb,
+        "sample frames are RGB"
+    );
     buf.truncate(info.buffer_size());
     RgbFrame {
         width: info.width as usize,
@@ -111,6 +118,7 @@ fn run(set: &str, seeded: bool) -> Option<(Maxima, Vec<Estimate>)> {
     let mut solver = ThesisSolver::new(camera.clone(), target.clone());
     let mut m = Maxima::default();
     let mut all = Vec::new();
+    let mut times = Vec::new();
     for t in read_truth(&dir.join("truth.csv")) {
         let frame = decode(&dir.join(format!("frames/{:06}.png", t.frame)));
         let image = frame.view().expect("frame view");
@@ -125,7 +133,8 @@ fn run(set: &str, seeded: bool) -> Option<(Maxima, Vec<Estimate>)> {
                 continue;
             }
         };
-        let fit = solve_planar(&camera, &target.light_positions(), &lights.pixels).expect("lights pose");
+        let fit =
+            solve_planar(&camera, &target.light_positions(), &lights.pixels).expect("lights pose");
         let obs = Observation {
             image,
             lights: lights.pixels,
@@ -133,7 +142,9 @@ fn run(set: &str, seeded: bool) -> Option<(Maxima, Vec<Estimate>)> {
             lights_rms_px: fit.rms_px,
             t_ns: t.t_ns,
         };
+        let started = Instant::now();
         let est = solver.solve(&obs, seeded.then_some(&t.pose));
+        times.push(started.elapsed().as_secs_f64());
         all.push(est);
         if t.kind != "good" {
             continue;
@@ -177,21 +188,53 @@ fn run(set: &str, seeded: bool) -> Option<(Maxima, Vec<Estimate>)> {
         m.slips,
         m.invalid
     );
+    // Solve time only (the light stage excluded), printed, never asserted.
+    times.sort_by(f64::total_cmp);
+    if !times.is_empty() {
+        let p99 = times[((times.len() as f64 * 0.99).ceil() as usize).min(times.len()) - 1];
+        println!(
+            "{set}: ThesisSolver::solve median {:.0} us, p99 {:.0} us over {} frames",
+            times[times.len() / 2] * 1e6,
+            p99 * 1e6,
+            times.len()
+        );
+    }
     Some((m, all))
 }
 
 fn assert_bars(m: &Maxima, b: &Bars) {
     assert!(m.frames > 0);
-    assert!(m.invalid.is_empty(), "good frames without a fix: {:?}", m.invalid);
+    assert!(
+        m.invalid.is_empty(),
+        "good frames without a fix: {:?}",
+        m.invalid
+    );
     assert_eq!(m.slips, 0, "integer slips");
     assert!(m.x <= b.x, "X {} mm > {} mm", m.x * 1e3, b.x * 1e3);
     assert!(m.y <= b.y, "Y {} mm > {} mm", m.y * 1e3, b.y * 1e3);
     for i in 0..3 {
-        assert!(m.z[i] <= b.z[i], "Z band {i}: {} mm > {} mm", m.z[i] * 1e3, b.z[i] * 1e3);
+        assert!(
+            m.z[i] <= b.z[i],
+            "Z band {i}: {} mm > {} mm",
+            m.z[i] * 1e3,
+            b.z[i] * 1e3
+        );
     }
-    assert!(m.yaw <= b.yaw.to_radians(), "yaw {} deg", m.yaw.to_degrees());
-    assert!(m.roll <= b.roll.to_radians(), "roll {} deg", m.roll.to_degrees());
-    assert!(m.pitch <= b.pitch.to_radians(), "pitch {} deg", m.pitch.to_degrees());
+    assert!(
+        m.yaw <= b.yaw.to_radians(),
+        "yaw {} deg",
+        m.yaw.to_degrees()
+    );
+    assert!(
+        m.roll <= b.roll.to_radians(),
+        "roll {} deg",
+        m.roll.to_degrees()
+    );
+    assert!(
+        m.pitch <= b.pitch.to_radians(),
+        "pitch {} deg",
+        m.pitch.to_degrees()
+    );
 }
 
 const STATIC_BARS: Bars = Bars {
@@ -237,7 +280,10 @@ fn flight_set_meets_table_4_2_tracking_from_one_seed() {
     let sources: Vec<IntegerSource> = all.iter().map(|e| e.as_ref().unwrap().integers).collect();
     assert_eq!(sources[0], IntegerSource::Reference);
     assert!(all[0].as_ref().unwrap().reacquired);
-    assert!(sources[1..].iter().all(|s| *s == IntegerSource::Tracked), "{sources:?}");
+    assert!(
+        sources[1..].iter().all(|s| *s == IntegerSource::Tracked),
+        "{sources:?}"
+    );
 }
 
 #[test]

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 thread_local! {
     /// (size index, transport) -> every hop measured.
-    static HOPS: RefCell<BTreeMap<(usize, &'static str), Histogram<u64>>> = RefCell::new(BTreeMap::new());
+    static HOPS: RefCell<BTreeMap<(usize, &'static str), Histogram<u64>>> = const { RefCell::new(BTreeMap::new()) };
 }
 
 fn run_hops(hop: &mut dyn Hop, iters: u64, key: (usize, &'static str)) -> Duration {
@@ -117,6 +117,11 @@ fn print_summary() {
 criterion_group!(benches, bench_hops);
 
 fn main() {
+    // Criterion draws its report with plotters, whose `ab_glyph` text (enabled by this
+    // crate) needs a registered font.
+    if let Err(e) = perf::plot::register_font() {
+        eprintln!("criterion plots will fail: {e}");
+    }
     benches();
     Criterion::default().configure_from_args().final_summary();
     print_summary();

@@ -13,6 +13,7 @@ use crate::interval_log::IntervalLog;
 use crate::tally::{IntervalSummary, Tally};
 use anyhow::{bail, Context, Result};
 use iceoryx2::prelude::*;
+use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetRunResult};
 use shm_config::bus::{Bus, Ipc};
 use shm_config::config::ServiceLimits;
 use shm_config::monotonic_ns;

@@ -29,6 +29,8 @@ pub struct PlotSpec<'a> {
     pub y_label: &'a str,
     /// Histogram value per y-axis unit (1000 when ns are drawn in us).
     pub value_per_unit: f64,
+    /// The y unit's name, for the legend ("us", "mm").
+    pub unit: &'a str,
 }
 
 /// Why a plot could not be drawn.
@@ -42,7 +44,10 @@ pub enum PlotError {
     Draw { path: String, why: String },
 }
 
-fn register_font() -> Result<(), PlotError> {
+/// Registers the embedded font as plotters' "sans-serif". Plotting code of other crates
+/// in the same binary (criterion's reports) needs it too: with plotters' `ab_glyph`
+/// feature, which this crate enables for the whole build, no system font is looked up.
+pub fn register_font() -> Result<(), PlotError> {
     static REGISTER: Once = Once::new();
     let mut ok = true;
     REGISTER.call_once(|| {
@@ -175,7 +180,13 @@ fn draw<DB: DrawingBackend>(
     for (i, (s, pts)) in series.iter().zip(&curves).enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
         let max = s.histogram.max() as f64 / spec.value_per_unit;
-        let label = format!("{} (n={}, max {:.4})", s.label, s.histogram.len(), max);
+        let label = format!(
+            "{} (n={}, max {:.4} {})",
+            s.label,
+            s.histogram.len(),
+            max,
+            spec.unit
+        );
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(2)))
             .map_err(e)?
@@ -238,6 +249,7 @@ mod tests {
             title: "t",
             y_label: "latency (us)",
             value_per_unit: 1e3,
+            unit: "us",
         };
         let empty = new_histogram();
         let s = [Series {

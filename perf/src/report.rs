@@ -197,6 +197,7 @@ fn build(contents: &LogContents, log: &Path, out: &Path) -> Result<Report, Repor
             title: "Ground-station latency by percentile",
             y_label: &y_label,
             value_per_unit: per_unit,
+            unit,
         };
         let (png, svg) = (
             out.join("latency_percentiles.png"),
@@ -239,6 +240,7 @@ fn build(contents: &LogContents, log: &Path, out: &Path) -> Result<Report, Repor
             title: &title,
             y_label: &y_label,
             value_per_unit: per_unit,
+            unit,
         };
         let series = [Series {
             label: name.to_string(),

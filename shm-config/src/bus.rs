@@ -55,6 +55,9 @@ fn ctx<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> BusErro
 
 /// The iceoryx2 config of a process set: the global one with the set's file prefix.
 pub fn iceoryx_config(prefix: &Prefix) -> Config {
+    // iceoryx2 would warn on stderr that no iceoryx2 config file exists (this
+    // crate sets what it needs); IOX2_LOG_LEVEL still selects more output.
+    set_log_level_from_env_or(LogLevel::Error);
     let mut cfg = Config::global_config().clone();
     // A Prefix only holds [A-Za-z0-9_-] and is short: always a valid file name.
     if let Ok(name) = FileName::new(prefix.iceoryx_file_prefix().as_bytes()) {
@@ -78,9 +81,6 @@ impl Bus {
     /// `Node::wait` then report the termination request instead of the process dying
     /// mid-send, so the process drops its ports and its shared memory is released.
     pub fn new(prefix: &Prefix, limits: &ServiceLimits, node_name: &str) -> Result<Self, BusError> {
-        // iceoryx2 warns on stderr that no config file exists (we pass ours);
-        // IOX2_LOG_LEVEL still selects more.
-        set_log_level_from_env_or(LogLevel::Error);
         let name = NodeName::new(node_name).map_err(ctx(format!("node name `{node_name}`")))?;
         let node = NodeBuilder::new()
             .name(&name)
@@ -230,6 +230,23 @@ pub fn cleanup_dead_nodes(prefix: &Prefix) -> Result<Cleanup, BusError> {
                 Err(_) => out.dead_failed += 1,
             },
             NodeState::Inaccessible(_) | NodeState::Undefined(_) => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(ctx("listing iceoryx2 nodes"))?;
+    Ok(out)
+}
+
+/// Names and process ids of the live nodes of the set `prefix`.
+pub fn alive_nodes(prefix: &Prefix) -> Result<Vec<(String, u32)>, BusError> {
+    use iceoryx2::node::NodeView;
+    let cfg = iceoryx_config(prefix);
+    let mut out = Vec::new();
+    Node::<Ipc>::list(&cfg, |state| {
+        if let NodeState::Alive(view) = &state {
+            if let Some(d) = view.details() {
+                out.push((d.name().as_str().to_string(), d.process_id().value() as u32));
+            }
         }
         CallbackProgression::Continue
     })

@@ -53,6 +53,27 @@ pub struct SystemConfig {
     pub monitor: MonitorConfig,
     #[serde(default)]
     pub supervisor: SupervisorConfig,
+    #[serde(default)]
+    pub realtime: RealtimeConfig,
+}
+
+/// Scheduling of the time-critical processes (frame source and estimator).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority 1..=99; 0 leaves the normal scheduler.
+    pub priority: u8,
+    /// mlockall: no page faults on the frame path.
+    pub lock_memory: bool,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self {
+            priority: 10,
+            lock_memory: true,
+        }
+    }
 }
 
 fn default_prefix() -> String {
@@ -400,6 +421,12 @@ impl SystemConfig {
             return Err(bad(
                 "monitor.report_period_s",
                 format!("must be > 0, got {}", self.monitor.report_period_s),
+            ));
+        }
+        if self.realtime.priority > 99 {
+            return Err(bad(
+                "realtime.priority",
+                format!("must be 0..=99, got {}", self.realtime.priority),
             ));
         }
         let sup = &self.supervisor;

@@ -9,12 +9,14 @@
 //! - [`names`]: the process-set prefix and every service name.
 //! - [`config`]: the system config file (TOML), validated, naming bad keys.
 //! - [`bus`]: opening the services with identical QoS; dead-node and file cleanup.
+//! - [`sched`]: real-time scheduling of the time-critical processes.
 
 pub mod bus;
 pub mod clock;
 pub mod config;
 pub mod messages;
 pub mod names;
+pub mod sched;
 
 pub use bus::{Bus, BusError};
 pub use clock::monotonic_ns;

@@ -27,21 +27,40 @@ pub fn samples(name: &str) -> Option<PathBuf> {
 fn bin_dir() -> PathBuf {
     // target/<profile>/deps/system_tests-<hash>
     let exe = std::env::current_exe().expect("test executable path");
-    exe.parent().and_then(Path::parent).expect("target dir").to_path_buf()
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target dir")
+        .to_path_buf()
 }
 
-/// Path of the workspace binary `name`, building the binaries once per test run
-/// if one is missing (same target dir and profile as the tests).
+/// Path of the workspace binary `name`. The binaries are (re)built once per test
+/// process, same target dir and profile as the tests, so they always run the code
+/// the tests were compiled from (a stale estimator binary would differ from the
+/// library the offline comparison uses).
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: OnceLock<()> = OnceLock::new();
     let path = bin_dir().join(name);
-    if !path.is_file() {
+    {
         BUILT.get_or_init(|| {
             let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
             let mut cmd = Command::new(cargo);
+            // `--bin` filters apply to every package: name the launcher's too.
             cmd.current_dir(workspace()).args([
-                "build", "-p", "groundstation", "-p", "estimator", "--bin", "estimator", "-p",
-                "capture", "--bin", "replay", "--bin", "synth",
+                "build",
+                "-p",
+                "groundstation",
+                "-p",
+                "estimator",
+                "-p",
+                "capture",
+                "--bin",
+                "groundstation",
+                "--bin",
+                "estimator",
+                "--bin",
+                "replay",
+                "--bin",
+                "synth",
             ]);
             if !cfg!(debug_assertions) {
                 cmd.arg("--release");
@@ -207,20 +226,9 @@ impl PoseWatch {
 
 /// Pid of the live iceoryx2 node `name` of the set `prefix`.
 pub fn node_pid(prefix: &Prefix, name: &str) -> Option<u32> {
-    use iceoryx2::node::NodeView;
-    use iceoryx2::prelude::*;
-    let cfg = shm_config::bus::iceoryx_config(prefix);
-    let mut pid = None;
-    let _ = Node::<ipc::Service>::list(&cfg, |state| {
-        if let NodeState::Alive(view) = &state {
-            if let Some(d) = view.details() {
-                if d.name().as_str() == name {
-                    pid = Some(d.process_id().value() as u32);
-                    return CallbackProgression::Stop;
-                }
-            }
-        }
-        CallbackProgression::Continue
-    });
-    pid
+    shm_config::bus::alive_nodes(prefix)
+        .ok()?
+        .into_iter()
+        .find(|(n, _)| n == name)
+        .map(|(_, pid)| pid)
 }

@@ -48,21 +48,32 @@ fn every_pose_arrives_in_order_and_equals_the_offline_path() {
             p.estimate_end_ns,
             p.publish_ns,
         ];
-        assert!(stamps[0] > 0 && stamps.windows(2).all(|w| w[0] <= w[1]), "stamps {stamps:?}");
+        assert!(
+            stamps[0] > 0 && stamps.windows(2).all(|w| w[0] <= w[1]),
+            "stamps {stamps:?}"
+        );
 
         let frame = read_png(&rec.join(format!("frames/{:06}.png", truth[i].frame))).unwrap();
         let image = RgbImage::new(frame.width, frame.height, frame.width * 3, &frame.data).unwrap();
         let want = offline.estimate(&image, p.capture_ns, None);
         match want {
             Ok(fix) => {
-                assert!(p.is_valid(), "frame {i}: offline has a pose, real time has {}", p.reason);
+                assert!(
+                    p.is_valid(),
+                    "frame {i}: offline has a pose, real time has {}",
+                    p.reason
+                );
                 let q = fix.pose.wxyz();
                 let pos = fix.pose.position;
-                for k in 0..3 {
-                    assert!((p.position[k] - pos[k]).abs() < 1e-9, "frame {i} position");
-                }
-                for k in 0..4 {
-                    assert!((p.quaternion_wxyz[k] - q[k]).abs() < 1e-9, "frame {i} attitude");
+                let got = p.position.iter().chain(&p.quaternion_wxyz);
+                let want = [pos.x, pos.y, pos.z].into_iter().chain(q);
+                for (g, w) in got.zip(want) {
+                    assert!(
+                        (g - w).abs() < 1e-9,
+                        "frame {i}: real time {:?} {:?}, offline {pos:?} {q:?}",
+                        p.position,
+                        p.quaternion_wxyz
+                    );
                 }
                 let t = truth[i].pose.position;
                 let err = ((p.position[0] - t.x).powi(2)
@@ -78,7 +89,15 @@ fn every_pose_arrives_in_order_and_equals_the_offline_path() {
         }
     }
     assert!(poses.iter().any(|p| p.is_valid()), "no valid pose at all");
-    assert_eq!(leftover_files(&prefix), Vec::<std::path::PathBuf>::new());
+    // The test's node outlived the set, so iceoryx2's persistent per-domain node
+    // counter may remain (the last one out removes it); nothing else may.
+    let left = leftover_files(&prefix);
+    assert!(
+        left.iter()
+            .all(|p| p.to_string_lossy().ends_with(".global_mgmt")),
+        "left behind: {left:?}"
+    );
+    shm_config::bus::remove_leftover_files(&prefix);
 }
 
 /// SIGKILL of the estimator mid-run: the launcher cleans its stale resources and
@@ -105,9 +124,10 @@ fn killed_estimator_is_restarted_and_shutdown_is_clean() {
         p.iter().filter(|m| m.frame_sequence > before + 5).count() >= 5
     });
     let new_pid = node_pid(&prefix, "estimator");
+    // Leave before the launcher shuts down, so it is the last one out.
+    drop(watch);
     signal(launcher.id(), libc::SIGTERM);
     let status = wait_exit(&mut launcher, Duration::from_secs(30));
-    drop(watch);
     assert!(recovered, "poses did not flow again after the kill");
     assert!(new_pid.is_some_and(|p| p != pid), "estimator not restarted");
     assert!(status.success(), "launcher: {status}");
@@ -121,7 +141,11 @@ fn killed_estimator_is_restarted_and_shutdown_is_clean() {
 fn bad_config_is_refused_naming_the_key() {
     let scratch = Scratch::new("badcfg");
     let path = scratch.0.join("bad.toml");
-    std::fs::write(&path, "[source]\nkind = \"replay\"\ndir = \"x\"\nfsp = 20\n").unwrap();
+    std::fs::write(
+        &path,
+        "[source]\nkind = \"replay\"\ndir = \"x\"\nfsp = 20\n",
+    )
+    .unwrap();
     let out = std::process::Command::new(binary("groundstation"))
         .args(["run", "--config"])
         .arg(&path)

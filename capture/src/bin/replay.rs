@@ -118,6 +118,7 @@ fn setup(args: Args) -> anyhow::Result<(ReplayOptions, Bus)> {
     let bus = Bus::new(&prefix, &cfg.services, "replay").context("opening the bus")?;
     // Fail here, as a setup error, on an unreadable recording.
     Recording::load(&opts.dir)?;
+    shm_config::sched::apply(&cfg.realtime, "replay");
     Ok((opts, bus))
 }
 
@@ -131,10 +132,17 @@ fn run((opts, bus): (ReplayOptions, Bus)) -> anyhow::Result<()> {
         stats.late,
         stats.pose_timeouts,
         span_s,
-        if stats.interrupted { ", interrupted" } else { "" }
+        if stats.interrupted {
+            ", interrupted"
+        } else {
+            ""
+        }
     );
     if span_s > 0.0 && stats.published > 1 {
-        eprintln!("replay: {:.1} frames/s", (stats.published - 1) as f64 / span_s);
+        eprintln!(
+            "replay: {:.1} frames/s",
+            (stats.published - 1) as f64 / span_s
+        );
     }
     Ok(())
 }

@@ -106,7 +106,7 @@ pub fn yuyv_to_rgb(
     out: &mut [MaybeUninit<u8>],
 ) -> Result<(), ConvertError> {
     let need_out = rgb_len(width, height)?;
-    if width % 2 != 0 {
+    if width & 1 != 0 {
         return Err(ConvertError::Geometry {
             width,
             height,

@@ -64,7 +64,7 @@ fn offers(dev: &Device) -> String {
         let sizes = dev
             .enum_framesizes(f.fourcc)
             .map(|s| {
-                s.iter()
+                s.into_iter()
                     .flat_map(|fs| fs.size.to_discrete())
                     .map(|d| format!("{}x{}", d.width, d.height))
                     .collect::<Vec<_>>()

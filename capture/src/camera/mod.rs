@@ -96,7 +96,7 @@ impl CameraSettings {
                 self.width, self.height
             ));
         }
-        if self.format == CameraFormat::Yuyv && self.width % 2 != 0 {
+        if self.format == CameraFormat::Yuyv && self.width & 1 != 0 {
             return Err(format!("YUYV needs an even width, got {}", self.width));
         }
         if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0) {

@@ -154,7 +154,7 @@ pub fn snow_row(row: &mut [u8], noise: &mut super::post::RowNoise, density: f32)
             px.fill(v);
         } else {
             for c in px.iter_mut() {
-                let v = *c as f32 + noise.next();
+                let v = *c as f32 + noise.gaussian();
                 *c = v.round().clamp(0.0, 255.0) as u8;
             }
         }

@@ -297,7 +297,7 @@ fn black_frame(out: &mut [u8], width: usize, seed: u64) {
         .for_each(|(v, row)| {
             let mut noise = RowNoise::new(seed, v, 1.5);
             for o in row.iter_mut() {
-                *o = noise.next().abs().round().min(255.0) as u8;
+                *o = noise.gaussian().abs().round().min(255.0) as u8;
             }
         });
 }

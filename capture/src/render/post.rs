@@ -128,7 +128,7 @@ impl RowNoise {
 
     /// A Gaussian value of the configured standard deviation.
     #[inline]
-    pub fn next(&mut self) -> f32 {
+    pub fn gaussian(&mut self) -> f32 {
         if self.left == 0 {
             self.bits = self.rng.next_u64();
             self.left = 4;
@@ -177,7 +177,7 @@ pub fn finish_row(
 ) {
     for (px, o) in lin.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
         for c in 0..3 {
-            let v = lut.level(px[c] * gain[c]) + noise.next();
+            let v = lut.level(px[c] * gain[c]) + noise.gaussian();
             // Round half up and clip; `as` saturates, NaN gives 0.
             o[c] = (v + 0.5).clamp(0.0, 255.0) as u8;
         }
@@ -211,7 +211,7 @@ mod tests {
     #[test]
     fn noise_has_the_requested_spread() {
         let mut n = RowNoise::new(7, 3, 2.5);
-        let v: Vec<f32> = (0..20000).map(|_| n.next()).collect();
+        let v: Vec<f32> = (0..20000).map(|_| n.gaussian()).collect();
         let mean = v.iter().sum::<f32>() / v.len() as f32;
         let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f32>() / v.len() as f32).sqrt();
         assert!(mean.abs() < 0.1 && (sd - 2.5).abs() < 0.1, "{mean} {sd}");

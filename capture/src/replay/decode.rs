@@ -144,10 +144,7 @@ mod tests {
         p.decode_into(&mut out).unwrap();
         assert_eq!(out, rgb);
 
-        let rgba: Vec<u8> = rgb
-            .chunks(3)
-            .flat_map(|c| [c[0], c[1], c[2], 9])
-            .collect();
+        let rgba: Vec<u8> = rgb.chunks(3).flat_map(|c| [c[0], c[1], c[2], 9]).collect();
         let png = encode(4, 3, png::ColorType::Rgba, &rgba);
         let p = PendingPng::open(&png, "rgba").unwrap();
         let mut out = vec![0; p.len()];

@@ -4,9 +4,7 @@
 use anyhow::Context;
 use estimator::Pose;
 use iceoryx2::prelude::*;
-use shm_config::bus::{
-    Bus, EventNotifier, FramePublisher, FrameService, MessagePublisher,
-};
+use shm_config::bus::{Bus, EventNotifier, FramePublisher, FrameService, MessagePublisher};
 use shm_config::messages::{FRAME_FLAG_CORRUPT, FRAME_FLAG_LOOPED};
 use shm_config::{clock, FrameHeader, PixelFormat, ReferencePose, ReferenceSource};
 
@@ -78,10 +76,11 @@ impl FrameOutlet {
         fill: impl FnOnce(&mut [u8]) -> Result<(), E>,
     ) -> anyhow::Result<Sent> {
         let len = width as usize * height as usize * 3;
-        let sample = self
-            .publisher
-            .loan_slice_uninit(len)
-            .map_err(|e| anyhow::anyhow!("loaning a {len}-byte frame: {e:?} (services.max_frame_bytes too small?)"))?;
+        let sample = self.publisher.loan_slice_uninit(len).map_err(|e| {
+            anyhow::anyhow!(
+                "loaning a {len}-byte frame: {e:?} (services.max_frame_bytes too small?)"
+            )
+        })?;
         // Zero-initialised once, then written in place by the decoder or a copy.
         let mut sample = sample.write_from_fn(|_| 0u8);
         let filled = fill(sample.payload_mut());

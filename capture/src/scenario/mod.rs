@@ -33,7 +33,7 @@ pub mod schedule;
 pub use motion::{Motion, MotionSpec};
 pub use schedule::{FaultRates, FaultSchedule};
 
-use crate::render::RenderSettings;
+use crate::render::{FrameKind, RenderSettings};
 use estimator::camera::CameraError;
 use estimator::target::TargetError;
 use estimator::{Camera, Pose, Target};
@@ -192,6 +192,24 @@ impl Scenario {
     /// The true camera pose of a frame.
     pub fn pose(&self, frame: u64) -> Pose {
         self.motion.pose(frame, self.t_ns(frame) as f64 * 1e-9)
+    }
+
+    /// How many of the scenario's frames carry each kind ([`FrameKind::ALL`] order).
+    pub fn kind_counts(&self) -> [u64; 5] {
+        let mut schedule = self.schedule();
+        let mut counts = [0u64; 5];
+        for _ in 0..self.frames {
+            let k = schedule.next_kind();
+            counts[FrameKind::ALL.iter().position(|x| *x == k).unwrap_or(0)] += 1;
+        }
+        counts
+    }
+
+    /// Lowest and highest camera height over the scenario's frames, m.
+    pub fn height_range(&self) -> (f64, f64) {
+        (0..self.frames)
+            .map(|f| self.pose(f).position.z)
+            .fold((f64::MAX, f64::MIN), |(a, b), z| (a.min(z), b.max(z)))
     }
 
     /// The fault kinds of this scenario's frames, in order.

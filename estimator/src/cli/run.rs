@@ -53,7 +53,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-type Setup = (Prefix, shm_config::ServiceLimits, Camera, Target, process::Settings);
+type Setup = (
+    Prefix,
+    shm_config::ServiceLimits,
+    Camera,
+    Target,
+    process::Settings,
+);
 
 fn setup(args: Args) -> anyhow::Result<Setup> {
     let cfg = match &args.config {
@@ -83,5 +89,6 @@ fn setup(args: Args) -> anyhow::Result<Setup> {
         reference_max_age_ns: cfg.estimator.reference_max_age_ns,
         max_poses: args.max_poses,
     };
+    shm_config::sched::apply(&cfg.realtime, "estimator");
     Ok((prefix, cfg.services, camera, target, settings))
 }

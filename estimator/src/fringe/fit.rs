@@ -106,7 +106,7 @@ fn fit<const P: usize>(theta: &[f64], values: &[f64]) -> Option<PhaseFit> {
         dmin = dmin.min(l[(k, k)]);
         dmax = dmax.max(l[(k, k)]);
     }
-    if !(dmin > 1e-6 * dmax) {
+    if dmin.is_nan() || dmin <= 1e-6 * dmax {
         return None;
     }
     let p = chol.solve(&atb);
@@ -164,9 +164,16 @@ mod tests {
             let theta: Vec<f64> = (0..n)
                 .map(|i| 2.0 * PI * periods * i as f64 / n as f64)
                 .collect();
-            let values: Vec<f64> = theta.iter().map(|t| 100.0 + 30.0 * (t + phi).cos()).collect();
+            let values: Vec<f64> = theta
+                .iter()
+                .map(|t| 100.0 + 30.0 * (t + phi).cos())
+                .collect();
             let f = fit_phase(&theta, &values, false).unwrap();
-            assert!(wrap(f.phase - phi).abs() < 1e-9, "{periods}: {} vs {phi}", f.phase);
+            assert!(
+                wrap(f.phase - phi).abs() < 1e-9,
+                "{periods}: {} vs {phi}",
+                f.phase
+            );
             assert!((f.amplitude - 30.0).abs() < 1e-9 && (f.mean - 100.0).abs() < 1e-9);
         }
     }
@@ -177,13 +184,21 @@ mod tests {
         let n = 150;
         let phi = 1.0;
         let theta: Vec<f64> = (0..n).map(|i| 3.0 * PI * i as f64 / n as f64).collect();
-        let values: Vec<f64> = theta.iter().map(|t| 200.0 + 20.0 * (t + phi).cos()).collect();
+        let values: Vec<f64> = theta
+            .iter()
+            .map(|t| 200.0 + 20.0 * (t + phi).cos())
+            .collect();
         let (re, im) = theta
             .iter()
             .zip(&values)
-            .fold((0.0, 0.0), |(re, im), (t, v)| (re + v * t.cos(), im - v * t.sin()));
+            .fold((0.0, 0.0), |(re, im), (t, v)| {
+                (re + v * t.cos(), im - v * t.sin())
+            });
         let raw = im.atan2(re);
-        assert!(wrap(raw - phi).abs() > 0.3, "raw bin should leak here: {raw}");
+        assert!(
+            wrap(raw - phi).abs() > 0.3,
+            "raw bin should leak here: {raw}"
+        );
         let f = fit_phase(&theta, &values, false).unwrap();
         assert!(wrap(f.phase - phi).abs() < 1e-9);
     }
@@ -195,10 +210,14 @@ mod tests {
         let phi = -1.9;
         let mut seed = 12345u64;
         let mut noise = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 2.0
         };
-        let theta: Vec<f64> = (0..n).map(|i| 2.0 * PI * 2.2 * i as f64 / n as f64).collect();
+        let theta: Vec<f64> = (0..n)
+            .map(|i| 2.0 * PI * 2.2 * i as f64 / n as f64)
+            .collect();
         let values: Vec<f64> = theta
             .iter()
             .enumerate()

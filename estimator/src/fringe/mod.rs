@@ -72,7 +72,7 @@ impl Default for Sampling {
         Sampling {
             along_inset: 0.02,
             across_fraction: 0.6,
-            max_step_px: 0.7,
+            max_step_px: 1.0,
             min_per_period: 2,
             max_per_period: 16,
             min_rows: 3,
@@ -103,6 +103,9 @@ pub struct StripProfile {
     pub planned: usize,
     /// Samples read per cell.
     pub per_cell: usize,
+    /// Scratch: per-cell sums and whether every sample of the cell was in the image.
+    sums: Vec<f64>,
+    valid: Vec<bool>,
 }
 
 impl StripProfile {
@@ -157,7 +160,8 @@ pub fn sample_strip(
         return Err(Reason::OutOfView);
     }
     let period_px = period * len_px / (a1 - a0);
-    let per = ((period_px / opt.max_step_px).ceil() as usize).clamp(opt.min_per_period, opt.max_per_period);
+    let per = ((period_px / opt.max_step_px).ceil() as usize)
+        .clamp(opt.min_per_period, opt.max_per_period);
     let rows = ((band_px / 1.5).round() as usize).clamp(opt.min_rows, opt.max_rows);
     out.planned = cells;
     out.per_cell = per * rows;
@@ -165,28 +169,55 @@ pub fn sample_strip(
     let (w, h) = (image.width() as f64, image.height() as f64);
     let m = opt.border_px;
     let inside = |p: &Point2<f64>| p.x >= m && p.y >= m && p.x <= w - 1.0 - m && p.y <= h - 1.0 - m;
-    'cell: for j in 0..cells {
-        let cell = first + j as f64 * period;
-        let mut sum = 0.0;
-        for k in 0..per {
-            let along = cell + (k as f64 + 0.5) * period / per as f64;
-            for i in 0..rows {
-                let across = if rows > 1 {
-                    bc - half + 2.0 * half * i as f64 / (rows - 1) as f64
-                } else {
-                    bc
-                };
-                let Some(p) = px(along, across).filter(inside) else {
-                    continue 'cell;
-                };
+    // Rows outer, cells inner: only the cell boundaries go through the plane map (a
+    // homography or pose, and the lens distortion); inside a cell of one ruling period
+    // (at most a few millimetres) the map is linear to far below a hundredth of a pixel,
+    // so the samples between are interpolated.
+    out.sums.clear();
+    out.sums.resize(cells, 0.0);
+    out.valid.clear();
+    out.valid.resize(cells, true);
+    for i in 0..rows {
+        let across = if rows > 1 {
+            bc - half + 2.0 * half * i as f64 / (rows - 1) as f64
+        } else {
+            bc
+        };
+        let mut left = px(first, across);
+        for j in 0..cells {
+            let right = px(first + (j + 1) as f64 * period, across);
+            let (Some(l), Some(r)) = (left, right) else {
+                out.valid[j] = false;
+                left = right;
+                continue;
+            };
+            if !out.valid[j] || !inside(&l) || !inside(&r) {
+                out.valid[j] = false;
+                left = right;
+                continue;
+            }
+            let d = (r - l) / per as f64;
+            let mut sum = 0.0;
+            for k in 0..per {
+                let p = l + d * (k as f64 + 0.5);
                 match image.grey_bilinear(p.x, p.y) {
                     Some(g) => sum += g,
-                    None => continue 'cell,
+                    None => {
+                        out.valid[j] = false;
+                        break;
+                    }
                 }
             }
+            out.sums[j] += sum;
+            left = right;
         }
-        out.along.push(cell + 0.5 * period);
-        out.value.push(sum / (per * rows) as f64);
+    }
+    let norm = 1.0 / (per * rows) as f64;
+    for j in 0..cells {
+        if out.valid[j] {
+            out.along.push(first + (j as f64 + 0.5) * period);
+            out.value.push(out.sums[j] * norm);
+        }
     }
     if out.visible_fraction() < opt.min_visible {
         return Err(Reason::OutOfView);
@@ -257,15 +288,17 @@ pub struct Quality {
     pub max_phase_sigma: f64,
 }
 
-/// Defaults: good rendered and real fringes have contrast 0.35-0.5 and SNR 4-10 (the
-/// residual being mostly the triangle's harmonics). The phase limit keeps the coarse
-/// strips' position error, 3 sigma, inside the ladder's tolerance of 0.3 fine periods
-/// (0.42 rad of coarse phase with the 1.111 / 5 mm rulings).
+/// Defaults: good fringes have contrast 0.3-0.55 and SNR 2-10, the residual being the
+/// triangle's harmonics and, near some heights, the fine ruling aliased by the pixel
+/// grid (which costs little phase accuracy), so the SNR floor only refuses a fringe no
+/// stronger than what surrounds it. The phase limit keeps the coarse strips' position
+/// error, 3 sigma, inside the ladder's tolerance of 0.3 fine periods (0.42 rad of coarse
+/// phase with the 1.111 / 5 mm rulings).
 impl Default for Quality {
     fn default() -> Quality {
         Quality {
             min_contrast: 0.08,
-            min_snr: 2.0,
+            min_snr: 1.0,
             max_phase_sigma: 0.14,
         }
     }
@@ -305,10 +338,8 @@ mod tests {
                 let t = -pose.position.z / d.z;
                 let p = pose.position + d * t;
                 let (a, n) = strip.coords(p.xy());
-                let inside = a >= strip.start
-                    && a <= strip.end
-                    && n >= strip.band[0]
-                    && n <= strip.band[1];
+                let inside =
+                    a >= strip.start && a <= strip.end && n >= strip.band[0] && n <= strip.band[1];
                 let v = if inside {
                     let phi = strip.phase(&pose.position, a, n);
                     60.0 + 40.0 * phi.cos()
@@ -347,7 +378,8 @@ mod tests {
         Quality::default().check(&f.fit).unwrap();
         // Phase elsewhere along the strip follows the model.
         let a = g.start + 0.05;
-        let e2 = f.phase_at(&strip, a, g.band_centre()) - strip.phase(&pose.position, a, g.band_centre());
+        let e2 = f.phase_at(&strip, a, g.band_centre())
+            - strip.phase(&pose.position, a, g.band_centre());
         assert!(((e2 + PI).rem_euclid(2.0 * PI) - PI).abs() < 0.03);
     }
 

@@ -144,7 +144,7 @@ impl StripPhase {
             let (r, dr) = self.ratio(q);
             let g = r * da - rhs;
             let dg = r + dr * 2.0 * da * da / (h * h);
-            if !(dg > 0.0) {
+            if dg.is_nan() || dg <= 0.0 {
                 return None;
             }
             let step = g / dg;
@@ -175,7 +175,9 @@ mod tests {
         let p1 = m.phase(&c, g.start + 1e-3, g.band_centre());
         let small = 2.0 * PI * t.stack.separation * 1e-3 / (g.k * g.wavelength * h);
         assert!((p1 - small).abs() < 1e-6 * small, "{p1} vs {small}");
-        assert!((m.period_on_target(h) - g.k * g.wavelength * h / t.stack.separation).abs() < 1e-15);
+        assert!(
+            (m.period_on_target(h) - g.k * g.wavelength * h / t.stack.separation).abs() < 1e-15
+        );
     }
 
     #[test]

@@ -1,14 +1,15 @@
-//! Red blobs: the frame's colour balance, a coarse seed scan and the full-resolution
-//! measurement of each blob (area, shape, intensity-weighted centroid).
+//! Red blobs: a coarse seed scan and the full-resolution measurement of each blob
+//! (area, shape, intensity-weighted centroid).
 //!
-//! Redness is measured after a grey-world white balance of the frame itself, so a colour
-//! cast (a reddish or bluish tint of the whole frame) moves the balance, not the lights:
-//! a light is a pixel whose balanced red exceeds both balanced green and blue by a margin.
+//! Redness is measured after the frame's own white balance ([`Balance`]), so a colour
+//! cast moves the balance, not the lights: a light is a pixel whose balanced red
+//! exceeds both balanced green and blue by a margin.
 //! The seed scan looks at every third row and column (a ninth of the pixels), which
 //! still hits any light bigger than three pixels; each blob is then measured at full
 //! resolution in a small window, with a threshold relative to its own peak and
 //! surroundings so that blur and exposure do not bias the centroid.
 
+pub use super::balance::Balance;
 use crate::image::RgbImage;
 use nalgebra::Point2;
 
@@ -16,60 +17,6 @@ use nalgebra::Point2;
 /// envelope (0.9 m away, 30 degrees of tilt) is over 4 px across above the seed
 /// threshold, so it always holds a seed; a ninth of the pixels are looked at.
 pub const STEP: usize = 3;
-
-/// Per-channel white-balance gains of a frame, 8.8 fixed point.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Balance {
-    pub gains: [u32; 3],
-    /// Mean channel value of the frame before balancing, 0..=255.
-    pub mean_level: f64,
-    /// Brightest minus darkest grid pixel (channel mean), 0..=255: near 0 for a flat frame.
-    pub spread: f64,
-}
-
-impl Balance {
-    /// Grey-world balance from a sparse grid of the frame (every 8th row and column).
-    /// Gains are clamped to [1/4, 4] so that a nearly empty channel cannot blow up.
-    pub fn of_frame(image: &RgbImage) -> Balance {
-        let mut sum = [0u64; 3];
-        let mut n = 0u64;
-        let (mut lo, mut hi) = (u32::MAX, 0u32);
-        for y in (0..image.height()).step_by(8) {
-            let row = image.row(y);
-            for px in row.chunks_exact(3).step_by(8) {
-                sum[0] += px[0] as u64;
-                sum[1] += px[1] as u64;
-                sum[2] += px[2] as u64;
-                let grey = px[0] as u32 + px[1] as u32 + px[2] as u32;
-                lo = lo.min(grey);
-                hi = hi.max(grey);
-                n += 1;
-            }
-        }
-        let n = n.max(1) as f64;
-        let mean = sum.map(|s| s as f64 / n);
-        let grey = (mean[0] + mean[1] + mean[2]) / 3.0;
-        let gain = |m: f64| {
-            let g = if m > 0.5 { grey / m } else { 1.0 };
-            (g.clamp(0.25, 4.0) * 256.0).round() as u32
-        };
-        Balance {
-            gains: [gain(mean[0]), gain(mean[1]), gain(mean[2])],
-            mean_level: grey,
-            spread: hi.saturating_sub(lo) as f64 / 3.0,
-        }
-    }
-
-    /// Balanced redness of a pixel: balanced red minus the larger of balanced green and
-    /// blue, in 0..=255-ish units (negative for pixels that are not red).
-    #[inline(always)]
-    pub fn redness(&self, px: &[u8]) -> i32 {
-        let r = px[0] as u32 * self.gains[0];
-        let g = px[1] as u32 * self.gains[1];
-        let b = px[2] as u32 * self.gains[2];
-        (r as i32 - g.max(b) as i32) >> 8
-    }
-}
 
 /// Thresholds of the blob stage.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,7 +31,8 @@ pub struct BlobOptions {
     pub max_area: usize,
     /// Largest ratio of the blob's principal axes (lights are near-round ellipses).
     pub max_elongation: f64,
-    /// At most this many seed clusters are measured (the strongest first).
+    /// At most this many seed clusters are measured (the largest first; measuring a
+    /// speck costs little, so this only bounds pathological frames).
     pub max_blobs: usize,
 }
 
@@ -96,7 +44,7 @@ impl Default for BlobOptions {
             min_area: 5,
             max_area: 20_000,
             max_elongation: 3.0,
-            max_blobs: 48,
+            max_blobs: 256,
         }
     }
 }
@@ -165,6 +113,8 @@ struct Seed {
     x1: usize,
     y1: usize,
     peak: i32,
+    /// Seed pixels in the cluster.
+    seeds: usize,
 }
 
 impl BlobScanner {
@@ -240,6 +190,7 @@ impl BlobScanner {
                 x1: sx,
                 y1: sy,
                 peak: 0,
+                seeds: 0,
             };
             self.stack.clear();
             self.stack.push((sx as u32, sy as u32));
@@ -251,6 +202,7 @@ impl BlobScanner {
                 c.y1 = c.y1.max(y);
                 let r = balance.redness(&image.row(STEP * y)[3 * STEP * x..3 * STEP * x + 3]);
                 c.peak = c.peak.max(r);
+                c.seeds += 1;
                 for ny in y.saturating_sub(1)..=(y + 1).min(gh - 1) {
                     for nx in x.saturating_sub(1)..=(x + 1).min(gw - 1) {
                         let i = ny * gw + nx;
@@ -263,7 +215,7 @@ impl BlobScanner {
             }
             clusters.push(c);
         }
-        clusters.sort_by_key(|c| std::cmp::Reverse(c.peak));
+        clusters.sort_by_key(|c| std::cmp::Reverse((c.seeds, c.peak)));
         clusters
     }
 
@@ -305,7 +257,22 @@ impl BlobScanner {
             }
         }
         let bg = (ring as f64 / ring_n.max(1) as f64).max(0.0);
-        let (peak_i, &peak) = self.window.iter().enumerate().max_by_key(|(_, v)| **v)?;
+        // The peak of this blob: the brightest pixel within the seed cluster's cells (not
+        // of the whole window, which may hold a brighter speck or another blob).
+        let (cx0, cy0) = (STEP * s.x0 - x0, STEP * s.y0 - y0);
+        let (cx1, cy1) = (
+            (STEP * s.x1 + STEP - 1 - x0).min(ww - 1),
+            (STEP * s.y1 + STEP - 1 - y0).min(wh - 1),
+        );
+        let (mut peak_i, mut peak) = (cy0 * ww + cx0, i32::MIN);
+        for yy in cy0..=cy1 {
+            for xx in cx0..=cx1 {
+                let v = self.window[yy * ww + xx];
+                if v > peak {
+                    (peak_i, peak) = (yy * ww + xx, v);
+                }
+            }
+        }
         let contrast = peak as f64 - bg;
         if contrast < opt.seed_redness as f64 * 0.5 {
             return None;

@@ -31,7 +31,8 @@ pub struct LayoutOptions {
     pub size_ratio: (f64, f64),
     pub blur_px: f64,
     /// Largest RMS and single reprojection error of the rigid five-light pose fit,
-    /// pixels (centroids are good to about 0.1 px; a merged or misplaced blob is not).
+    /// pixels. Centroids are good to about 0.1 px (fits on the samples leave 0.05 px);
+    /// a merged or misplaced blob is not. The margin allows for calibration error.
     pub max_rms_px: f64,
     pub max_residual_px: f64,
     /// Candidates tried in combinations (the strongest blobs).
@@ -47,8 +48,8 @@ impl Default for LayoutOptions {
             max_skew: 0.2,
             size_ratio: (0.25, 3.0),
             blur_px: 1.5,
-            max_rms_px: 0.6,
-            max_residual_px: 1.0,
+            max_rms_px: 0.3,
+            max_residual_px: 0.6,
             max_candidates: 10,
         }
     }

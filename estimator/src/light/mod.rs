@@ -7,6 +7,7 @@
 //! fits, or two sets that fit (a red object on the floor can mimic a light; the stage
 //! refuses to guess rather than risk a wrong pose).
 
+pub mod balance;
 pub mod blob;
 pub mod layout;
 

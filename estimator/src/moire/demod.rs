@@ -52,6 +52,10 @@ pub struct DemodSettings {
     pub margin: f64,
     /// Fit the second harmonic as well, when a window holds a full period.
     pub second_harmonic: bool,
+    /// Fit the raw rulings (top and bottom) as nuisance terms: near the height where the
+    /// fine ruling images at one pixel per line, the sensor aliases it to a frequency
+    /// close to the moire's, and unmodelled it biases the phase.
+    pub rulings: bool,
 }
 
 #[derive(Clone, Copy)]
@@ -97,7 +101,18 @@ pub fn demodulate(
     let period = strip.period_on_target(h);
     let count = ((usable / period).floor() as usize).clamp(1, MAX_WINDOWS);
     let full_periods = usable / period >= 0.95;
-    if settings.second_harmonic && full_periods {
+    if settings.second_harmonic && full_periods && settings.rulings {
+        run::<9>(
+            image,
+            table,
+            camera,
+            pose,
+            strip_index,
+            strip,
+            settings,
+            count,
+        )
+    } else if settings.second_harmonic && full_periods {
         run::<5>(
             image,
             table,
@@ -142,6 +157,7 @@ fn run<const P: usize>(
     let first = strip.start + settings.margin;
     let width = (strip.end - strip.start - 2.0 * settings.margin) / count as f64;
     let mut acc = [Acc::<P>::new(); MAX_WINDOWS];
+    let ruling = std::f64::consts::TAU / strip.wavelength;
     for (by, span) in footprint.rows() {
         for bx in span {
             let n = table.ray(bx, by);
@@ -165,9 +181,18 @@ fn run<const P: usize>(
             basis[0] = 1.0;
             basis[1] = co;
             basis[2] = s;
-            if P == 5 {
+            if P >= 5 {
                 basis[3] = co * co - s * s;
                 basis[4] = 2.0 * s * co;
+            }
+            if P == 9 {
+                // Top ruling at the block centre, and the bottom one seen through the
+                // stack (its phase is the top's plus the moire phase).
+                let (st, ct) = (ruling * (along - strip.start)).sin_cos();
+                basis[5] = ct;
+                basis[6] = st;
+                basis[7] = ct * co - st * s;
+                basis[8] = st * co + ct * s;
             }
             let a = &mut acc[k];
             // Only the upper triangle is accumulated; mirrored before solving.
@@ -209,7 +234,7 @@ fn finish<const P: usize>(
     along: f64,
 ) -> Option<WindowPhase> {
     // A window must hold enough blocks and most of a fringe period for a phase.
-    if a.n < 4 * P || a.phi_max - a.phi_min < 0.6 * std::f64::consts::PI {
+    if a.n < 3 * P || a.phi_max - a.phi_min < 0.6 * std::f64::consts::PI {
         return None;
     }
     let mut ata = a.ata;

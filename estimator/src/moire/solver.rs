@@ -35,6 +35,8 @@ pub struct MoireConfig {
     pub phase_sigma_floor: f64,
     /// Demodulate every strip once more at the refined pose before the final fit.
     pub redemodulate: bool,
+    /// Fit the raw rulings as nuisance terms in every window (see `DemodSettings`).
+    pub fit_rulings: bool,
     /// Lens learning: a lens-free fit after each good frame (with this weak prior)
     /// accumulates evidence on the camera file; `free = false` disables it.
     pub lens: LensFreedom,
@@ -72,6 +74,7 @@ impl Default for MoireConfig {
             },
             lens_adopt_chi2: 30.0,
             redemodulate: false,
+            fit_rulings: false,
             fine_limit: 2.0,
             coarse_limit: 1.2,
             max_lights_rms_px: 1.0,
@@ -91,6 +94,8 @@ struct LensLearner {
     information: nalgebra::Matrix4<f64>,
     eta: nalgebra::Vector4<f64>,
     frames: usize,
+    /// Sum of each frame's estimate's squared norm in its own information metric.
+    sum_sq: f64,
     /// Offsets of the lens in use.
     in_use: nalgebra::Vector4<f64>,
 }
@@ -222,6 +227,7 @@ impl MoireSolver {
         let settings = DemodSettings {
             margin,
             second_harmonic: true,
+            rulings: self.config.fit_rulings,
         };
         let mut out = Vec::new();
         for (i, s) in self.strips.iter().enumerate() {
@@ -412,11 +418,16 @@ impl MoireSolver {
         let from_file = self.learner.in_use + nalgebra::Vector4::from(offsets);
         self.learner.information += info;
         self.learner.eta += info * from_file;
+        self.learner.sum_sq += (from_file.transpose() * info * from_file)[(0, 0)];
         self.learner.frames += 1;
         let Some(cov_acc) = self.learner.information.try_inverse() else {
             return;
         };
         let estimate = cov_acc * self.learner.eta;
+        // The frames' estimates must agree with each other as their covariances say;
+        // if they scatter more, the evidence is not to be trusted with every later pose.
+        let scatter = self.learner.sum_sq - (estimate.transpose() * self.learner.eta)[(0, 0)];
+        let consistent = scatter <= 3.0 * 4.0 * (self.learner.frames.max(2) - 1) as f64;
         let d = estimate - self.learner.in_use;
         let chi2 = (d.transpose() * self.learner.information * d)[(0, 0)];
         // Adopt only a lens that is both well determined and plausible for a camera
@@ -428,7 +439,11 @@ impl MoireSolver {
         let determined = cov_acc[(0, 0)].sqrt() < 3e-4
             && cov_acc[(1, 1)].sqrt() < 1.5
             && cov_acc[(2, 2)].sqrt() < 1.5;
-        if self.learner.frames >= 5 && plausible && determined && chi2 > self.config.lens_adopt_chi2
+        if self.learner.frames >= 5
+            && plausible
+            && determined
+            && consistent
+            && chi2 > self.config.lens_adopt_chi2
         {
             let (fx, fy) = self.camera.focal();
             let (cu, cv) = self.camera.principal_point();

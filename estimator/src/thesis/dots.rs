@@ -44,7 +44,11 @@ pub const MAX_DOT_RMS_PX: f64 = 3.0;
 impl Dots {
     /// From the distorted dot centroids A..E. `Err(FitFailed)` when they do not map to
     /// the target's light layout by a homography.
-    pub fn new(camera: &Camera, target: &Target, lights: &[Point2<f64>; 5]) -> Result<Dots, Reason> {
+    pub fn new(
+        camera: &Camera,
+        target: &Target,
+        lights: &[Point2<f64>; 5],
+    ) -> Result<Dots, Reason> {
         if lights.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
             return Err(Reason::FitFailed);
         }
@@ -60,14 +64,14 @@ impl Dots {
         let mut ss = 0.0;
         for (p, r) in points.iter().zip(&rays) {
             let w = h * Vector3::new(p.x, p.y, 1.0);
-            if !(w.z > 0.0) {
+            if w.z.is_nan() || w.z <= 0.0 {
                 return Err(Reason::FitFailed);
             }
             let e = w.xy() / w.z - r.xy();
             ss += (e.x * fx).powi(2) + (e.y * fy).powi(2);
         }
         let rms_px = (ss / 5.0).sqrt();
-        if !(rms_px <= MAX_DOT_RMS_PX) {
+        if rms_px.is_nan() || rms_px > MAX_DOT_RMS_PX {
             return Err(Reason::FitFailed);
         }
         Ok(Dots {
@@ -104,7 +108,7 @@ impl Dots {
         let mut out = [Vector2::zeros(); 5];
         for (o, r) in out.iter_mut().zip(&self.rays) {
             let q = r_yc * r;
-            if !(q.z > 1e-6) {
+            if q.z.is_nan() || q.z <= 1e-6 {
                 return None;
             }
             *o = q.xy() / q.z;
@@ -157,7 +161,7 @@ impl PlaneMap for HomographyMap<'_> {
     #[inline]
     fn to_pixel(&self, p: Vector2<f64>) -> Option<Point2<f64>> {
         let w = self.h * Vector3::new(p.x, p.y, 1.0);
-        if !(w.z > 1e-12) {
+        if w.z.is_nan() || w.z <= 1e-12 {
             return None;
         }
         Some(self.camera.normalized_to_pixel(w.xy() / w.z))
@@ -223,8 +227,14 @@ mod tests {
                 .unwrap()
         });
         px.swap(0, 3);
-        assert_eq!(Dots::new(&camera, &target, &px).err(), Some(Reason::FitFailed));
+        assert_eq!(
+            Dots::new(&camera, &target, &px).err(),
+            Some(Reason::FitFailed)
+        );
         px[0] = Point2::new(f64::NAN, 1.0);
-        assert_eq!(Dots::new(&camera, &target, &px).err(), Some(Reason::FitFailed));
+        assert_eq!(
+            Dots::new(&camera, &target, &px).err(),
+            Some(Reason::FitFailed)
+        );
     }
 }

@@ -76,7 +76,13 @@ mod tests {
         // Consistent.
         assert_eq!(agree(0.110, 0.112, 0.017, 0.3).unwrap().periods, 0);
         // Half a period apart: ambiguous.
-        assert_eq!(agree(0.110, 0.110 + 0.0085, 0.017, 0.3), Err(Reason::IntegerConflict));
-        assert_eq!(agree(f64::NAN, 0.0, 0.017, 0.3), Err(Reason::IntegerConflict));
+        assert_eq!(
+            agree(0.110, 0.110 + 0.0085, 0.017, 0.3),
+            Err(Reason::IntegerConflict)
+        );
+        assert_eq!(
+            agree(f64::NAN, 0.0, 0.017, 0.3),
+            Err(Reason::IntegerConflict)
+        );
     }
 }

@@ -42,7 +42,9 @@ pub const Y_COARSE: usize = 3;
 pub struct ThesisOptions {
     pub sampling: Sampling,
     pub quality: Quality,
-    /// Fit a linear brightness trend along each strip with the fringe.
+    /// Fit a linear brightness trend along each strip with the fringe. Off by default:
+    /// over the ~1 period a coarse strip holds at 0.9 m the trend and the fringe are
+    /// nearly collinear and the trend biased the coarse X by a third of a fine period.
     pub trend: bool,
     /// Largest fine-to-coarse residual, in fine periods, to trust the coarse integer check.
     pub coarse_tolerance: f64,
@@ -65,7 +67,7 @@ impl Default for ThesisOptions {
         ThesisOptions {
             sampling: Sampling::default(),
             quality: Quality::default(),
-            trend: true,
+            trend: false,
             coarse_tolerance: 0.3,
             lights_tolerance: 0.3,
             max_speed: 1.0,
@@ -200,8 +202,18 @@ impl ThesisSolver {
     /// Camera (X, Y) from the unwrapped phases of the fine (or coarse) pair, eq. 2.16
     /// exact, alternating X and Y (each strip's phase depends weakly on the other
     /// coordinate through the ray angle).
-    fn solve_xy(&self, unwrapped: &[f64; 4], coarse: bool, h: f64, guess: Vector2<f64>) -> Option<Vector2<f64>> {
-        let (ix, iy) = if coarse { (X_COARSE, Y_COARSE) } else { (X_FINE, Y_FINE) };
+    fn solve_xy(
+        &self,
+        unwrapped: &[f64; 4],
+        coarse: bool,
+        h: f64,
+        guess: Vector2<f64>,
+    ) -> Option<Vector2<f64>> {
+        let (ix, iy) = if coarse {
+            (X_COARSE, Y_COARSE)
+        } else {
+            (X_FINE, Y_FINE)
+        };
         let (sx, sy) = (self.strip(ix)?, self.strip(iy)?);
         let mut c = guess;
         for _ in 0..3 {
@@ -218,17 +230,29 @@ impl ThesisSolver {
             let Some(strip) = self.strips[slot].as_ref() else {
                 continue;
             };
-            let f = fringe::measure(&self.profiles[slot], strip, c, self.options.trend, &mut self.theta)
-                .ok_or(Reason::WeakFringes)?;
+            let f = fringe::measure(
+                &self.profiles[slot],
+                strip,
+                c,
+                self.options.trend,
+                &mut self.theta,
+            )
+            .ok_or(Reason::WeakFringes)?;
             self.options.quality.check(&f.fit)?;
             *o = Some(f);
         }
         Ok(out)
     }
 
-    fn run(&mut self, obs: &Observation, reference: Option<&Pose>) -> Result<(Fix, Track, Diagnostics), Reason> {
+    fn run(
+        &mut self,
+        obs: &Observation,
+        reference: Option<&Pose>,
+    ) -> Result<(Fix, Track, Diagnostics), Reason> {
         let img = &obs.image;
-        if img.width() != self.camera.width() as usize || img.height() != self.camera.height() as usize {
+        if img.width() != self.camera.width() as usize
+            || img.height() != self.camera.height() as usize
+        {
             return Err(Reason::BadFrame);
         }
         let dots = Dots::new(&self.camera, &self.target, &obs.lights)?;
@@ -251,7 +275,13 @@ impl ThesisSolver {
         let map = dots.plane_map(&self.camera);
         for slot in 0..4 {
             if let Some(strip) = self.strips[slot].as_ref() {
-                fringe::sample_strip(img, &map, strip, &self.options.sampling, &mut self.profiles[slot])?;
+                fringe::sample_strip(
+                    img,
+                    &map,
+                    strip,
+                    &self.options.sampling,
+                    &mut self.profiles[slot],
+                )?;
             }
         }
 
@@ -266,7 +296,7 @@ impl ThesisSolver {
             (None, _) if lights_ok => (lights.position, IntegerSource::SelfSeeded),
             _ => return Err(Reason::NotSeeded),
         };
-        if !(expected.z > 0.0) {
+        if expected.z.is_nan() || expected.z <= 0.0 {
             return Err(Reason::NotSeeded);
         }
         let mut fringes = self.measure_all(&Vector3::new(expected.x, expected.y, h))?;
@@ -277,14 +307,21 @@ impl ThesisSolver {
                 continue;
             };
             let predicted = match &track {
-                Some(t) => t.unwrapped[slot] + strip.start_phase(&expected) - strip.start_phase(&t.position),
+                Some(t) => {
+                    t.unwrapped[slot] + strip.start_phase(&expected)
+                        - strip.start_phase(&t.position)
+                }
                 None => strip.start_phase(&expected),
             };
             (unwrapped[slot], integers[slot]) = unwrap_near(f.start_phase(), predicted);
         }
 
         // The ladder: lights -> coarse -> fine, per axis.
-        let lights_xy = if lights_ok { lights.position.xy() } else { expected.xy() };
+        let lights_xy = if lights_ok {
+            lights.position.xy()
+        } else {
+            expected.xy()
+        };
         let mut corrected = [0i64; 4];
         let have_coarse = self.strip(X_COARSE).is_some() && self.strip(Y_COARSE).is_some();
         let coarse_xy = if have_coarse {
@@ -312,7 +349,10 @@ impl ThesisSolver {
             self.options.lights_tolerance
         };
         let mut fine_fix = [0i64; 4];
-        for (slot, got, want) in [(X_FINE, fine_xy.x, coarse_xy.x), (Y_FINE, fine_xy.y, coarse_xy.y)] {
+        for (slot, got, want) in [
+            (X_FINE, fine_xy.x, coarse_xy.x),
+            (Y_FINE, fine_xy.y, coarse_xy.y),
+        ] {
             let period = self.strip(slot).map_or(0.0, |s| s.period_on_target(h));
             fine_fix[slot] = agree(got, want, period, tol)?.periods;
             corrected[slot] = fine_fix[slot];

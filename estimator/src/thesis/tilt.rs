@@ -21,11 +21,15 @@ use nalgebra::{Rotation3, Vector2, Vector3};
 
 /// (roll, pitch) of a camera at `camera` whose optical axis meets the top layer at
 /// `axis_point`, with heading `yaw`. `None` when the axis does not point down.
-pub fn roll_pitch(camera: &Vector3<f64>, axis_point: &Vector2<f64>, yaw: f64) -> Option<(f64, f64)> {
+pub fn roll_pitch(
+    camera: &Vector3<f64>,
+    axis_point: &Vector2<f64>,
+    yaw: f64,
+) -> Option<(f64, f64)> {
     let v = Vector3::new(axis_point.x - camera.x, axis_point.y - camera.y, -camera.z);
     let v_l = level_rotation().inverse() * v;
     let v_y = Rotation3::from_euler_angles(0.0, 0.0, -yaw) * v_l;
-    if !(v_y.z > 0.0) {
+    if v_y.z.is_nan() || v_y.z <= 0.0 {
         return None;
     }
     let roll = v_y.x.atan2(v_y.z);
@@ -40,13 +44,21 @@ mod tests {
 
     #[test]
     fn inverts_the_conventions_rotation() {
-        for (r, p, y) in [(0.0, 0.0, 0.0), (0.1, -0.2, 0.5), (-0.5, 0.45, -2.5), (0.3, 0.3, 3.0)] {
+        for (r, p, y) in [
+            (0.0, 0.0, 0.0),
+            (0.1, -0.2, 0.5),
+            (-0.5, 0.45, -2.5),
+            (0.3, 0.3, 3.0),
+        ] {
             let c = Vector3::new(0.1, 0.2, 0.6);
             let pose = Pose::from_rpy(c, r, p, y);
             let axis = pose.camera_to_target_dir(&Vector3::new(0.0, 0.0, 1.0));
             let hit = c + axis * (-c.z / axis.z);
             let (r2, p2) = roll_pitch(&c, &hit.xy(), y).unwrap();
-            assert!((r2 - r).abs() < 1e-12 && (p2 - p).abs() < 1e-12, "{r2} {p2} vs {r} {p}");
+            assert!(
+                (r2 - r).abs() < 1e-12 && (p2 - p).abs() < 1e-12,
+                "{r2} {p2} vs {r} {p}"
+            );
         }
     }
 }

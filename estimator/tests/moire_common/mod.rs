@@ -142,8 +142,8 @@ impl Errors {
             (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
         };
         let e = [d.x, d.y, d.z, wrap(r1 - r0), wrap(p1 - p0), wrap(y1 - y0)];
-        for k in 0..6 {
-            self.max[k] = self.max[k].max(e[k].abs());
+        for (m, v) in self.max.iter_mut().zip(e) {
+            *m = m.max(v.abs());
         }
     }
     /// A pose on a faulted frame: wrong when it misses the bars.

@@ -100,6 +100,10 @@ fn bad_values_are_errors_naming_the_key() {
             "source.width",
         ),
         (
+            format!("{MINIMAL}[realtime]\npriority = 120\n"),
+            "realtime.priority",
+        ),
+        (
             format!("{MINIMAL}[supervisor]\nrestart_backoff_ms = 0\n"),
             "supervisor.restart_backoff_ms",
         ),

@@ -55,7 +55,8 @@ pub fn run(
         .create()
         .map_err(|e| anyhow::anyhow!("creating the reference subscriber: {e:?}"))?;
 
-    let mut estimator = Estimator::new(camera, target, settings.method, EstimatorOptions::default());
+    let mut estimator =
+        Estimator::new(camera, target, settings.method, EstimatorOptions::default());
     let mut references = References::default();
     let mut stats = Stats::default();
     let mut last_sequence: Option<u64> = None;
@@ -110,7 +111,12 @@ pub fn run(
                 .then(|| references.near(header.capture_ns, settings.reference_max_age_ns))
                 .flatten();
             let start = clock::monotonic_ns();
-            let estimate = estimate(&mut estimator, &header, sample.payload(), reference.as_ref());
+            let estimate = estimate(
+                &mut estimator,
+                &header,
+                sample.payload(),
+                reference.as_ref(),
+            );
             let end = clock::monotonic_ns();
             drop(sample); // the frame's memory goes back to the source at once
             let stamps = Stamps {

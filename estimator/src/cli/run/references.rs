@@ -20,7 +20,11 @@ pub struct References {
 
 impl References {
     pub fn push(&mut self, r: ReferencePose) {
-        let finite = r.position.iter().chain(&r.quaternion_wxyz).all(|v| v.is_finite());
+        let finite = r
+            .position
+            .iter()
+            .chain(&r.quaternion_wxyz)
+            .all(|v| v.is_finite());
         if !finite {
             return;
         }
