@@ -25,9 +25,7 @@ use v4l::{Format, FourCC, Fraction};
 /// A camera failure, naming the device.
 #[derive(Debug, thiserror::Error)]
 pub enum DeviceError {
-    #[error(
-        "no V4L2 camera at {path}: {source} (is it plugged in? `ls /dev/video*` lists the devices)"
-    )]
+    #[error("no V4L2 camera at {path} (is it plugged in? `ls /dev/video*` lists the devices)")]
     NoDevice { path: PathBuf, source: io::Error },
     #[error("{path}: {what}: {source}")]
     Io {
