@@ -140,15 +140,16 @@ pub enum FrameKind {
 }
 
 impl FrameKind {
+    pub const ALL: [FrameKind; 5] = [
+        FrameKind::Good,
+        FrameKind::Snow,
+        FrameKind::Tint,
+        FrameKind::RedBlob,
+        FrameKind::Black,
+    ];
     pub fn parse(s: &str) -> Option<FrameKind> {
-        Some(match s.trim() {
-            "good" => FrameKind::Good,
-            "snow" => FrameKind::Snow,
-            "tint" => FrameKind::Tint,
-            "redblob" => FrameKind::RedBlob,
-            "black" => FrameKind::Black,
-            _ => return None,
-        })
+        let s = s.trim();
+        FrameKind::ALL.into_iter().find(|k| k.name() == s)
     }
     pub fn name(self) -> &'static str {
         match self {
@@ -158,6 +159,20 @@ impl FrameKind {
             FrameKind::RedBlob => "redblob",
             FrameKind::Black => "black",
         }
+    }
+}
+
+impl std::fmt::Display for FrameKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for FrameKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        FrameKind::parse(s)
+            .ok_or_else(|| format!("unknown frame kind `{s}` (good, snow, tint, redblob, black)"))
     }
 }
 

@@ -9,50 +9,8 @@ use super::scene::RedBlob;
 use super::trace::View;
 use rand::Rng;
 
-/// The `kind` column of truth.csv.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum FrameKind {
-    Good,
-    Snow,
-    Tint,
-    RedBlob,
-    Black,
-}
-
-impl FrameKind {
-    pub const ALL: [FrameKind; 5] = [
-        FrameKind::Good,
-        FrameKind::Snow,
-        FrameKind::Tint,
-        FrameKind::RedBlob,
-        FrameKind::Black,
-    ];
-    pub fn as_str(self) -> &'static str {
-        match self {
-            FrameKind::Good => "good",
-            FrameKind::Snow => "snow",
-            FrameKind::Tint => "tint",
-            FrameKind::RedBlob => "redblob",
-            FrameKind::Black => "black",
-        }
-    }
-}
-
-impl std::fmt::Display for FrameKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl std::str::FromStr for FrameKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        FrameKind::ALL
-            .into_iter()
-            .find(|k| k.as_str() == s)
-            .ok_or_else(|| format!("unknown frame kind `{s}` (good, snow, tint, redblob, black)"))
-    }
-}
+/// The `kind` column of truth.csv (one definition, shared with the estimator's records).
+pub use estimator::records::FrameKind;
 
 /// One frame's fault with its parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -170,7 +128,7 @@ mod tests {
     fn kinds_round_trip_and_draws_match_kind() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(1);
         for k in FrameKind::ALL {
-            assert_eq!(k.as_str().parse::<FrameKind>().unwrap(), k);
+            assert_eq!(k.name().parse::<FrameKind>().unwrap(), k);
             let f = Fault::draw(k, &mut rng, (640, 480), |_, _| Some([1.0, 2.0]));
             assert_eq!(f.kind(), k);
         }
