@@ -3,6 +3,9 @@
 //! with fringes), else a frame drawn here (lights only: the fringe methods then measure
 //! their refusal path, and say so).
 //!
+//! Larger sensor modes (1280x960, 1920x1440) are measured for the default `moire`
+//! method on the same frame replicated 2x and 3x, with the camera scaled to match.
+//!
 //! Criterion prints the median; p99 comes from our own sample of per-call times.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -48,46 +51,86 @@ fn frame(camera: &Camera, target: &Target) -> (RgbFrame, Pose, &'static str) {
     (img, pose, "synthetic (lights only)")
 }
 
+/// The frame replicated `s` times in each direction, and the camera that sees it:
+/// replication puts the original pixel centre u at s u + (s - 1) / 2.
+fn upsampled(img: &RgbFrame, camera: &Camera, s: usize) -> (RgbFrame, Camera) {
+    let mut out = RgbFrame::new(img.width * s, img.height * s);
+    for y in 0..out.height {
+        for x in 0..out.width {
+            let i = 3 * ((y / s) * img.width + x / s);
+            let o = 3 * (y * out.width + x);
+            out.data[o..o + 3].copy_from_slice(&img.data[i..i + 3]);
+        }
+    }
+    let scaled = camera
+        .scaled_to(camera.width() * s as u32, camera.height() * s as u32)
+        .expect("scaled camera");
+    let shift = (s as f64 - 1.0) / 2.0;
+    let (cu, cv) = scaled.principal_point();
+    let scaled = scaled
+        .with_intrinsics(
+            scaled.focal(),
+            (cu + shift, cv + shift),
+            scaled.distortion(),
+        )
+        .expect("shifted camera");
+    (out, scaled)
+}
+
+/// Benchmarks one method on one frame: criterion's median, then our own p99.
+fn bench_one(c: &mut Criterion, name: &str, mut est: Estimator, img: &RgbFrame, truth: &Pose) {
+    let image = img.view().expect("frame");
+    // Acquire once with the reference, then track the same frame, 50 ms apart.
+    let mut t_ns = 0u64;
+    let first = est.estimate(&image, t_ns, Some(truth));
+    println!("{name}: first frame {:?}", first.map(|f| f.integers));
+    c.bench_function(name, |b| {
+        b.iter(|| {
+            t_ns += 50_000_000;
+            black_box(est.estimate(black_box(&image), t_ns, None))
+        })
+    });
+    let mut times: Vec<Duration> = (0..2000)
+        .map(|_| {
+            t_ns += 50_000_000;
+            let t0 = Instant::now();
+            black_box(est.estimate(&image, t_ns, None)).ok();
+            t0.elapsed()
+        })
+        .collect();
+    times.sort_unstable();
+    println!(
+        "{name}: median {:.3} ms, p99 {:.3} ms over {} calls",
+        times[times.len() / 2].as_secs_f64() * 1e3,
+        times[times.len() * 99 / 100].as_secs_f64() * 1e3,
+        times.len()
+    );
+}
+
 fn bench(c: &mut Criterion) {
     let camera = Camera::default_eyecam();
     let target = Target::default_thesis();
     let (img, truth, source) = frame(&camera, &target);
-    let image = img.view().expect("frame");
+    println!("frame: {source}");
     for method in Method::ALL {
-        let mut est = Estimator::new(
+        let est = Estimator::new(
             camera.clone(),
             target.clone(),
             method,
             EstimatorOptions::default(),
         );
-        // Acquire once with the reference, then track the same frame, 50 ms apart.
-        let mut t_ns = 0u64;
-        let first = est.estimate(&image, t_ns, Some(&truth));
-        println!(
-            "{method} on {source}: first frame {:?}",
-            first.map(|f| f.integers)
+        bench_one(c, &format!("frame_to_pose/{method}"), est, &img, &truth);
+    }
+    for s in [2usize, 3] {
+        let (big, cam) = upsampled(&img, &camera, s);
+        let name = format!("frame_to_pose/moire/{}x{}", big.width, big.height);
+        let est = Estimator::new(
+            cam,
+            target.clone(),
+            Method::Moire,
+            EstimatorOptions::default(),
         );
-        c.bench_function(&format!("frame_to_pose/{method}"), |b| {
-            b.iter(|| {
-                t_ns += 50_000_000;
-                black_box(est.estimate(black_box(&image), t_ns, None))
-            })
-        });
-        let mut times: Vec<Duration> = (0..2000)
-            .map(|_| {
-                t_ns += 50_000_000;
-                let t0 = Instant::now();
-                black_box(est.estimate(&image, t_ns, None)).ok();
-                t0.elapsed()
-            })
-            .collect();
-        times.sort_unstable();
-        println!(
-            "frame_to_pose/{method}: median {:.3} ms, p99 {:.3} ms over {} calls",
-            times[times.len() / 2].as_secs_f64() * 1e3,
-            times[times.len() * 99 / 100].as_secs_f64() * 1e3,
-            times.len()
-        );
+        bench_one(c, &name, est, &big, &truth);
     }
 }
 
