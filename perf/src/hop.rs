@@ -89,13 +89,15 @@ pub struct IceoryxHop {
     size: usize,
     sequence: u64,
     _node: Node<Ipc>,
+    /// Last field, so it drops after the node: removes the hop's files from /dev/shm.
+    _cleanup: shm_config::LeftoverGuard,
 }
 
 impl IceoryxHop {
     /// Sets up the services (named after `tag`, under a prefix private to this process)
     /// and the subscriber thread, for frames of `size` bytes.
     pub fn new(tag: &str, size: usize) -> Result<Self> {
-        let prefix = Prefix::new(&format!("perfhop{}", std::process::id()))?;
+        let prefix = Prefix::new(&format!("perfhop{}{tag}", std::process::id()))?;
         let config = iceoryx_config(&prefix);
         let node = NodeBuilder::new()
             .config(&config)
@@ -135,6 +137,7 @@ impl IceoryxHop {
             size,
             sequence: 0,
             _node: node,
+            _cleanup: shm_config::LeftoverGuard(prefix),
         })
     }
 

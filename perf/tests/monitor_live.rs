@@ -90,6 +90,8 @@ fn fake_pipeline(prefix: Prefix, limits: ServiceLimits) {
 #[test]
 fn the_monitor_reports_the_stamps_counts_and_errors_it_was_sent() {
     let prefix = Prefix::new(&format!("tmon{}", std::process::id())).unwrap();
+    // First local, so it drops last: removes the set's files from /dev/shm.
+    let _cleanup = shm_config::LeftoverGuard(prefix.clone());
     let limits = ServiceLimits::default();
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("run.hlog");

@@ -287,3 +287,15 @@ pub fn remove_leftover_files(prefix: &Prefix) -> usize {
         .filter(|p| std::fs::remove_file(p).is_ok())
         .count()
 }
+
+/// Removes the leftover files of a set when dropped, so tests and benchmarks leave
+/// nothing in /dev/shm. It must drop after every node of the set: make it the first
+/// local of a test (locals drop in reverse) or the last field of a struct.
+#[derive(Debug)]
+pub struct LeftoverGuard(pub Prefix);
+
+impl Drop for LeftoverGuard {
+    fn drop(&mut self) {
+        remove_leftover_files(&self.0);
+    }
+}

@@ -18,7 +18,7 @@ pub mod messages;
 pub mod names;
 pub mod sched;
 
-pub use bus::{Bus, BusError};
+pub use bus::{Bus, BusError, LeftoverGuard};
 pub use clock::monotonic_ns;
 pub use config::{ConfigError, ServiceLimits, SourceConfig, SystemConfig};
 pub use messages::{

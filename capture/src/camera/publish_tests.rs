@@ -3,19 +3,23 @@
 use super::*;
 use shm_config::config::ServiceLimits;
 use shm_config::names::Prefix;
+use shm_config::LeftoverGuard;
 
-fn bus(tag: &str) -> Bus {
+/// A test's bus and the guard that removes its files when the test ends (bind the
+/// guard first: it then drops after everything made from the bus).
+fn bus(tag: &str) -> (LeftoverGuard, Bus) {
     let prefix = Prefix::new(&format!("tcam{tag}{}", std::process::id())).unwrap();
     let limits = ServiceLimits {
         max_frame_bytes: 64 * 48 * 3,
         ..Default::default()
     };
-    Bus::new(&prefix, &limits, &format!("camtest{tag}")).unwrap()
+    let bus = Bus::new(&prefix, &limits, &format!("camtest{tag}")).unwrap();
+    (LeftoverGuard(prefix), bus)
 }
 
 #[test]
 fn yuyv_buffers_arrive_as_rgb_frames_with_their_stamps() {
-    let bus = bus("y");
+    let (_cleanup, bus) = bus("y");
     let service = bus.frames().unwrap();
     let sub = bus.frame_subscriber(&service).unwrap();
     let mut sink = FrameSink::new(&bus, CameraFormat::Yuyv, 4, 2, 12, YuvRange::Limited).unwrap();
@@ -57,7 +61,7 @@ fn yuyv_buffers_arrive_as_rgb_frames_with_their_stamps() {
 
 #[test]
 fn undecodable_buffers_go_out_flagged_corrupt_and_empty() {
-    let bus = bus("m");
+    let (_cleanup, bus) = bus("m");
     let service = bus.frames().unwrap();
     let sub = bus.frame_subscriber(&service).unwrap();
     let mut sink = FrameSink::new(&bus, CameraFormat::Mjpg, 64, 48, 0, YuvRange::Full).unwrap();
@@ -88,7 +92,7 @@ fn undecodable_buffers_go_out_flagged_corrupt_and_empty() {
 
 #[test]
 fn frames_larger_than_the_service_allows_are_refused_up_front() {
-    let bus = bus("l");
+    let (_cleanup, bus) = bus("l");
     let e = FrameSink::new(&bus, CameraFormat::Yuyv, 640, 480, 0, YuvRange::Limited)
         .err()
         .unwrap();
