@@ -36,6 +36,25 @@ pub enum Axis {
     Y,
 }
 
+impl Axis {
+    /// (along, across) coordinates of a target point for a strip along this axis.
+    #[inline]
+    pub fn split(self, p: Vector2<f64>) -> (f64, f64) {
+        match self {
+            Axis::X => (p.x, p.y),
+            Axis::Y => (p.y, p.x),
+        }
+    }
+    /// The target point of (along, across) strip coordinates.
+    #[inline]
+    pub fn join(self, along: f64, across: f64) -> Vector2<f64> {
+        match self {
+            Axis::X => Vector2::new(along, across),
+            Axis::Y => Vector2::new(across, along),
+        }
+    }
+}
+
 /// Fine or coarse: which rung of the coarse-to-fine integer ladder a strip is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pitch {
@@ -77,17 +96,11 @@ impl Grating {
     }
     /// A target point from (along, across) strip coordinates.
     pub fn point(&self, along: f64, across: f64) -> Vector2<f64> {
-        match self.axis {
-            Axis::X => Vector2::new(along, across),
-            Axis::Y => Vector2::new(across, along),
-        }
+        self.axis.join(along, across)
     }
     /// (along, across) strip coordinates of a target point.
     pub fn strip_coords(&self, p: Vector2<f64>) -> (f64, f64) {
-        match self.axis {
-            Axis::X => (p.x, p.y),
-            Axis::Y => (p.y, p.x),
-        }
+        self.axis.split(p)
     }
 }
 

@@ -73,18 +73,12 @@ impl StripPhase {
 
     /// (along, across) coordinates of a target point or of the camera's horizontal position.
     pub fn coords(&self, p: Vector2<f64>) -> (f64, f64) {
-        match self.axis {
-            Axis::X => (p.x, p.y),
-            Axis::Y => (p.y, p.x),
-        }
+        self.axis.split(p)
     }
 
     /// The target point of strip coordinates (along, across).
     pub fn point(&self, along: f64, across: f64) -> Vector2<f64> {
-        match self.axis {
-            Axis::X => Vector2::new(along, across),
-            Axis::Y => Vector2::new(across, along),
-        }
+        self.axis.join(along, across)
     }
 
     /// R = D / tan(a) of this strip and dR / d(tan^2 a), at q = tan^2 a.

@@ -133,18 +133,12 @@ impl StripModel {
     /// (along, across) coordinates of a target point in this strip's frame.
     #[inline]
     pub fn coords(&self, p: Vector2<f64>) -> (f64, f64) {
-        match self.axis {
-            Axis::X => (p.x, p.y),
-            Axis::Y => (p.y, p.x),
-        }
+        self.axis.split(p)
     }
 
     /// A target point from strip coordinates.
     pub fn point(&self, along: f64, across: f64) -> Vector2<f64> {
-        match self.axis {
-            Axis::X => Vector2::new(along, across),
-            Axis::Y => Vector2::new(across, along),
-        }
+        self.axis.join(along, across)
     }
 
     /// True when the strip coordinates lie inside the strip shrunk by `margin`.
