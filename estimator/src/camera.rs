@@ -70,11 +70,8 @@ pub struct Camera {
 /// Why a camera file or camera description was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
-    #[error("cannot read camera file {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("cannot read camera file {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("camera file is not valid YAML: {0}")]
     Yaml(String),
     #[error("camera file lacks `{0}`")]
@@ -145,9 +142,9 @@ impl Camera {
     /// Loads a camera file in either supported YAML format.
     pub fn load(path: impl AsRef<Path>) -> Result<Camera, CameraError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| CameraError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| CameraError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         Camera::from_yaml_str(&text)
     }

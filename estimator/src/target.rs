@@ -185,11 +185,8 @@ pub struct Target {
 
 #[derive(Debug, thiserror::Error)]
 pub enum TargetError {
-    #[error("cannot read target file {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("cannot read target file {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("target file: {0}")]
     Parse(String),
     #[error("target file: `{key}` {problem}")]
@@ -204,9 +201,9 @@ impl Target {
 
     pub fn load(path: impl AsRef<Path>) -> Result<Target, TargetError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| TargetError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| TargetError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         Target::from_toml_str(&text)
     }

@@ -4,7 +4,7 @@
 use anyhow::{bail, Context};
 use estimator::calibrate::Calibrator;
 use estimator::records::{list_frames, read_png, read_truth, FrameKind};
-use estimator::{Camera, Target};
+
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -33,14 +33,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let camera = match &args.camera {
-        Some(p) => Camera::load(p)?,
-        None => Camera::default_eyecam(),
-    };
-    let target = match &args.target {
-        Some(p) => Target::load(p)?,
-        None => Target::default_thesis(),
-    };
+    let camera = super::load_camera(args.camera.as_deref())?;
+    let target = super::load_target(args.target.as_deref())?;
     let truth = read_truth(&args.reference)
         .with_context(|| format!("reading reference poses {}", args.reference.display()))?;
     let poses: HashMap<u64, _> = truth

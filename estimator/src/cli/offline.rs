@@ -4,7 +4,7 @@ use anyhow::Context;
 use estimator::records::{
     integer_source_name, list_frames, read_png, read_truth, PoseWriter, TruthRow,
 };
-use estimator::{Camera, Estimator, EstimatorOptions, Method, Pose, Reason, Target};
+use estimator::{Estimator, EstimatorOptions, Method, Pose, Reason};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::collections::{BTreeMap, HashMap};
 use std::io::IsTerminal;
@@ -45,14 +45,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let camera = match &args.camera {
-        Some(p) => Camera::load(p)?,
-        None => Camera::default_eyecam(),
-    };
-    let target = match &args.target {
-        Some(p) => Target::load(p)?,
-        None => Target::default_thesis(),
-    };
+    let camera = super::load_camera(args.camera.as_deref())?;
+    let target = super::load_target(args.target.as_deref())?;
     anyhow::ensure!(
         args.fps.is_finite() && args.fps > 0.0,
         "--fps must be positive"

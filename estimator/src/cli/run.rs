@@ -12,7 +12,6 @@ mod references;
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use estimator::{Camera, Method, Target};
 use shm_config::{Prefix, SystemConfig};
 
@@ -74,14 +73,8 @@ fn setup(args: Args) -> anyhow::Result<Setup> {
             .parse::<Method>()
             .map_err(|e| anyhow::anyhow!("estimator.method: {e}"))?,
     };
-    let camera = match &cfg.calibration.camera {
-        Some(p) => Camera::load(p).with_context(|| format!("camera {}", p.display()))?,
-        None => Camera::default_eyecam(),
-    };
-    let target = match &cfg.calibration.target {
-        Some(p) => Target::load(p).with_context(|| format!("target {}", p.display()))?,
-        None => Target::default_thesis(),
-    };
+    let camera = super::load_camera(cfg.calibration.camera.as_deref())?;
+    let target = super::load_target(cfg.calibration.target.as_deref())?;
     let prefix = args.prefix.unwrap_or_else(|| cfg.prefix());
     let settings = process::Settings {
         method,

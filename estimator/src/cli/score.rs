@@ -3,7 +3,6 @@
 use anyhow::Context;
 use estimator::records::{read_poses, read_truth};
 use estimator::score::{report, score};
-use estimator::Target;
 use std::path::PathBuf;
 
 /// Arguments of `estimator score`.
@@ -27,10 +26,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let target = match &args.target {
-        Some(p) => Target::load(p)?,
-        None => Target::default_thesis(),
-    };
+    let target = super::load_target(args.target.as_deref())?;
     let truth = read_truth(&args.truth)?;
     anyhow::ensure!(!truth.is_empty(), "{}: no truth rows", args.truth.display());
     let mut scores = Vec::new();
