@@ -46,27 +46,65 @@ fn write_effective(cfg: &SystemConfig) -> anyhow::Result<PathBuf> {
     Ok(path)
 }
 
-fn source_spec(cfg: &SystemConfig, cfg_path: &Path) -> anyhow::Result<Spec> {
-    let common: Vec<OsString> = vec![
+/// The publisher process of the config's frame source: `replay` for recordings (a
+/// PNG directory or an MCAP file), `synth live` for the synthetic camera, `camera`
+/// for a V4L2 device. Recorded and rendered frames wait for the estimator before the
+/// first frame (none is lost to a process still starting); a camera streams at once,
+/// as the hardware does.
+pub fn source_spec(cfg: &SystemConfig, cfg_path: &Path) -> anyhow::Result<Spec> {
+    let (name, subcommand, wait): (&str, Option<&str>, bool) = match &cfg.source {
+        SourceConfig::Replay { .. } | SourceConfig::Mcap { .. } => ("replay", None, true),
+        SourceConfig::Synth { .. } => ("synth", Some("live"), true),
+        SourceConfig::V4l { device, .. } => {
+            if !device.exists() {
+                anyhow::bail!(
+                    "source.device {} does not exist: is the camera plugged in? \
+                     (`v4l2-ctl --list-devices` lists them)",
+                    device.display()
+                );
+            }
+            ("camera", None, false)
+        }
+    };
+    let mut args: Vec<OsString> = subcommand.into_iter().map(OsString::from).collect();
+    args.extend([
         "--config".into(),
         cfg_path.into(),
         "--prefix".into(),
         cfg.prefix.clone().into(),
-    ];
-    match &cfg.source {
-        SourceConfig::Replay { .. } => {
-            let mut args = common;
-            args.push("--wait-for-estimator".into());
-            Ok(Spec {
-                name: "replay".into(),
-                program: binaries::require("replay")?,
-                args,
-                role: Role::Source,
-            })
-        }
-        other => anyhow::bail!(
-            "source kind {other:?} has no publisher process yet; use kind = \"replay\" \
-             (for a synth scenario: `groundstation demo --scenario FILE` renders it first)"
+    ]);
+    if wait {
+        args.push("--wait-for-estimator".into());
+    }
+    Ok(Spec {
+        name: name.into(),
+        program: binaries::require(name)?,
+        args,
+        role: Role::Source,
+    })
+}
+
+/// One line naming the frame source, for the launcher's log.
+pub fn describe_source(source: &SourceConfig) -> String {
+    match source {
+        SourceConfig::Replay { dir, .. } => format!("replay of {}", dir.display()),
+        SourceConfig::Mcap { file, .. } => format!("replay of {} (MCAP)", file.display()),
+        SourceConfig::Synth {
+            scenario, frames, ..
+        } => format!(
+            "synthetic camera, live, scenario {}{}",
+            scenario.display(),
+            frames.map(|n| format!(", {n} frames")).unwrap_or_default()
+        ),
+        SourceConfig::V4l {
+            device,
+            width,
+            height,
+            fps,
+            pixel_format,
+        } => format!(
+            "V4L2 camera {} {width}x{height} {pixel_format} at {fps} Hz",
+            device.display()
         ),
     }
 }
@@ -79,7 +117,12 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
     // Observers (a monitor, a test) may attach first; a second set may not.
     let running: Vec<_> = shm_config::bus::alive_nodes(&prefix)?
         .into_iter()
-        .filter(|(name, _)| matches!(name.as_str(), "launcher" | "estimator" | "replay"))
+        .filter(|(name, _)| {
+            matches!(
+                name.as_str(),
+                "launcher" | "estimator" | "replay" | "synth" | "camera"
+            )
+        })
         .collect();
     if !running.is_empty() {
         anyhow::bail!(
@@ -87,8 +130,15 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
         );
     }
     let cfg_path = write_effective(cfg)?;
-    let source = source_spec(cfg, &cfg_path)?;
-    let estimator = binaries::require("estimator")?;
+    let programs = source_spec(cfg, &cfg_path)
+        .and_then(|source| Ok((source, binaries::require("estimator")?)));
+    let (source, estimator) = match programs {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = std::fs::remove_file(&cfg_path);
+            return Err(e);
+        }
+    };
     let bus = Bus::new(&prefix, &cfg.services, "launcher")?;
     let mut collector = Collector::new(&bus)?;
     let mut sup = Supervisor::new(&cfg.supervisor, &prefix);
@@ -116,7 +166,11 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
         }
     }
     sup.start(source)?;
-    eprintln!("groundstation: process set `{prefix}` up: {:?}", sup.pids());
+    eprintln!(
+        "groundstation: process set `{prefix}` up ({}): {:?}",
+        describe_source(&cfg.source),
+        sup.pids()
+    );
 
     let mut interrupted = false;
     let mut finished_at: Option<Instant> = None;
@@ -169,4 +223,55 @@ pub fn clean(cfg: &SystemConfig) -> anyhow::Result<usize> {
         return Ok(0);
     }
     Ok(shm_config::bus::remove_leftover_files(&prefix))
+}
+
+/// Runs the set, prints the summary (when asked) and removes what the set left in
+/// shared memory.
+pub fn run_and_report(
+    cfg: &SystemConfig,
+    summary: bool,
+    stop_after: Option<Duration>,
+) -> anyhow::Result<()> {
+    let opts = LaunchOptions {
+        monitor: false,
+        linger: Duration::from_millis(500),
+        stop_after,
+    };
+    let outcome = run(cfg, &opts)?;
+    if summary {
+        println!(
+            "{}",
+            crate::summary::render(&outcome.collector.poses, &outcome.collector.references)
+        );
+    }
+    if outcome.restarts > 0 {
+        println!("restarts: {}", outcome.restarts);
+    }
+    let interrupted = outcome.interrupted;
+    drop(outcome);
+    let left = clean(cfg)?;
+    if left > 0 {
+        eprintln!("groundstation: removed {left} leftover shared-memory files");
+    }
+    if interrupted {
+        eprintln!("groundstation: stopped");
+    }
+    Ok(())
+}
+
+/// `groundstation clean`: removes the dead nodes and files of a set that was killed.
+pub fn clean_killed(prefix: &shm_config::Prefix) -> anyhow::Result<()> {
+    let cleaned = shm_config::bus::cleanup_dead_nodes(prefix)?;
+    if cleaned.alive > 0 {
+        anyhow::bail!(
+            "{} nodes of `{prefix}` are alive; stop them first",
+            cleaned.alive
+        );
+    }
+    let n = shm_config::bus::remove_leftover_files(prefix);
+    eprintln!(
+        "groundstation: removed {} dead nodes and {n} files of `{prefix}`",
+        cleaned.dead_removed
+    );
+    Ok(())
 }

@@ -15,12 +15,24 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand};
-use shm_config::{Prefix, SourceConfig, SystemConfig};
+use shm_config::{Prefix, SystemConfig};
 
 /// Ground station for landing on a moire target: starts and supervises the process
 /// set (frame source, estimator, monitor) over iceoryx2 shared memory.
 #[derive(Parser)]
-#[command(name = "groundstation", version, about)]
+#[command(
+    name = "groundstation",
+    version,
+    after_help = "Frame sources ([source] kind in the config): synth (the synthetic camera, \
+        live), replay (a PNG recording), mcap (an MCAP recording), v4l (a camera).\n\
+        Examples:\n  \
+        groundstation demo                                  # synthetic camera, built-in descent\n  \
+        groundstation demo --scenario capture/scenarios/hover.toml --count 100\n  \
+        groundstation demo --frames ../shared/samples/flight\n  \
+        groundstation demo --frames run.mcap --as-fast-as-possible\n  \
+        groundstation run --config config/groundstation.toml --summary\n  \
+        groundstation clean --prefix gs"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -46,25 +58,34 @@ enum Cmd {
         #[arg(long = "for", value_name = "SECONDS")]
         run_for: Option<f64>,
     },
-    /// Render the demo flight, run the whole set on it, print accuracy and latency.
+    /// Fly the synthetic camera over the target live (built-in descent scenario,
+    /// 200 frames at 20 Hz), run the whole set on it, print accuracy and latency.
     Demo {
-        /// Replay this recording (DIR/frames/*.png + DIR/truth.csv) instead.
-        #[arg(long)]
+        /// Fly this scenario instead: a file (see capture/scenarios/) or a built-in
+        /// name (descent, hover, wander, grid, faults).
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<PathBuf>,
+        /// Replay this recording instead of the synthetic camera: DIR
+        /// (DIR/frames/*.png + DIR/truth.csv) or FILE.mcap.
+        #[arg(long, value_name = "PATH", conflicts_with = "scenario")]
         frames: Option<PathBuf>,
-        /// Frames to render for the built-in flight.
-        #[arg(long, default_value_t = 200)]
-        count: u64,
-        /// Fixed replay rate (default: the recorded 20 Hz).
+        /// Frames the synthetic camera renders (default: the scenario's).
+        #[arg(long)]
+        count: Option<u64>,
+        /// Frame rate (default: the scenario's, or the recorded rate of --frames).
         #[arg(long)]
         fps: Option<f64>,
-        /// Decode ahead, publish each frame as soon as the previous pose came back.
-        #[arg(long)]
+        /// With --frames: decode ahead, publish each frame as soon as the previous
+        /// pose came back (measures throughput).
+        #[arg(long, requires = "frames")]
         as_fast_as_possible: bool,
         /// Estimation method: thesis, lights or moire.
         #[arg(long)]
         method: Option<String>,
+        /// Process-set prefix (default: gs).
         #[arg(long)]
         prefix: Option<Prefix>,
+        /// Run without the latency monitor.
         #[arg(long)]
         no_monitor: bool,
     },
@@ -104,9 +125,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 Some(s) => anyhow::bail!("--for must be > 0 seconds, got {s}"),
                 None => None,
             };
-            launch_and_report(&cfg, summary, stop_after)
+            launch::run_and_report(&cfg, summary, stop_after)
         }
         Cmd::Demo {
+            scenario,
             frames,
             count,
             fps,
@@ -115,8 +137,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             prefix,
             no_monitor,
         } => {
-            let dir = demo::frames(frames, count)?;
-            let mut cfg = demo::config(&dir, fps, as_fast_as_possible);
+            let mut cfg = demo::config(&demo::DemoSource {
+                frames,
+                scenario,
+                count,
+                fps,
+                as_fast_as_possible,
+            })?;
             if let Some(p) = prefix {
                 cfg.prefix = p.to_string();
             }
@@ -126,57 +153,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cfg.monitor.enabled &= !no_monitor;
             // Re-validate what the flags changed.
             let cfg = SystemConfig::from_toml_str(&cfg.to_toml_string(), "demo config")?;
-            if let SourceConfig::Replay { dir, .. } = &cfg.source {
-                eprintln!("groundstation: demo on {}", dir.display());
-            }
-            launch_and_report(&cfg, true, None)
-        }
-        Cmd::Clean { prefix } => {
-            let cleaned = shm_config::bus::cleanup_dead_nodes(&prefix)?;
-            if cleaned.alive > 0 {
-                anyhow::bail!(
-                    "{} nodes of `{prefix}` are alive; stop them first",
-                    cleaned.alive
-                );
-            }
-            let n = shm_config::bus::remove_leftover_files(&prefix);
             eprintln!(
-                "groundstation: removed {} dead nodes and {n} files of `{prefix}`",
-                cleaned.dead_removed
+                "groundstation: demo on the {}",
+                launch::describe_source(&cfg.source)
             );
-            Ok(())
+            launch::run_and_report(&cfg, true, None)
         }
+        Cmd::Clean { prefix } => launch::clean_killed(&prefix),
     }
-}
-
-fn launch_and_report(
-    cfg: &SystemConfig,
-    summary: bool,
-    stop_after: Option<Duration>,
-) -> anyhow::Result<()> {
-    let opts = launch::LaunchOptions {
-        monitor: false,
-        linger: Duration::from_millis(500),
-        stop_after,
-    };
-    let outcome = launch::run(cfg, &opts)?;
-    if summary {
-        println!(
-            "{}",
-            summary::render(&outcome.collector.poses, &outcome.collector.references)
-        );
-    }
-    if outcome.restarts > 0 {
-        println!("restarts: {}", outcome.restarts);
-    }
-    let interrupted = outcome.interrupted;
-    drop(outcome);
-    let left = launch::clean(cfg)?;
-    if left > 0 {
-        eprintln!("groundstation: removed {left} leftover shared-memory files");
-    }
-    if interrupted {
-        eprintln!("groundstation: stopped");
-    }
-    Ok(())
 }

@@ -56,7 +56,7 @@ pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
         valid,
         dropped
     );
-    let mut pos_cm = Vec::new();
+    let mut pos_mm = Vec::new();
     let mut att_deg = Vec::new();
     let mut with_ref = 0;
     for p in poses {
@@ -71,11 +71,11 @@ pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
             .map(|i| (p.position[i] - r.position[i]).powi(2))
             .sum::<f64>()
             .sqrt();
-        pos_cm.push(d * 100.0);
+        pos_mm.push(d * 1000.0);
         att_deg.push(angle_between(p.quaternion_wxyz, r.quaternion_wxyz).to_degrees());
     }
     out += &format!("accuracy vs reference ({with_ref} frames with a reference):\n");
-    out += &line("position error", spread(pos_cm), "cm");
+    out += &line("position error", spread(pos_mm), "mm");
     out += "\n";
     out += &line("attitude error", spread(att_deg), "deg");
     out += "\nlatency (monotonic clock):\n";
@@ -139,6 +139,7 @@ mod tests {
             ..Default::default()
         };
         let text = render(&[p], &HashMap::from([(10, r)]));
-        assert!(text.contains("p50=    5.000"), "{text}");
+        // 3 cm and 4 cm off: 50 mm.
+        assert!(text.contains("p50=   50.000"), "{text}");
     }
 }

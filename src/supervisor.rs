@@ -18,9 +18,8 @@ use std::time::{Duration, Instant};
 use shm_config::config::SupervisorConfig;
 use shm_config::Prefix;
 
-/// Exit code by which a child says its setup failed (bad config, missing input):
-/// restarting cannot help.
-pub const EXIT_SETUP: i32 = 2;
+/// Exit code by which a child says its setup failed: restarting cannot help.
+pub const EXIT_SETUP: i32 = shm_config::EXIT_SETUP as i32;
 
 /// What a process's exit means.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

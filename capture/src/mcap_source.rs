@@ -1,13 +1,21 @@
-//! Reading camera frames back out of an MCAP file (for replay).
+//! Reading camera frames and poses back out of an MCAP file (for replay).
 //!
 //! The file is streamed with mcap's sans-io `LinearReader`: memory stays at one chunk
 //! however long the recording, and chunks are decompressed as they come (lz4, zstd).
 //! Every channel whose schema is `foxglove.RawImage` is an image channel, protobuf (as
-//! `record` writes) or JSON with base64 data (as other tools write). Frames come out as
-//! packed RGB8 (rows de-strided; bgr8 and mono8 converted) in file order, with the
-//! image's own timestamp (the capture time) as `t_ns`.
+//! `record` writes) or JSON with base64 data (as other tools write); every channel
+//! whose schema is `foxglove.PoseInFrame` in JSON is a pose channel (`record` writes
+//! the estimator's poses on `/pose` and the references on `/reference`).
+//!
+//! [`read_mcap`] yields images still in their recorded encoding ([`McapImage`]), so a
+//! publisher learns the size first and then converts straight into a loaned
+//! shared-memory slice ([`McapImage::write_rgb`]); [`read_mcap_frames`] yields them
+//! converted to packed RGB8. Times are the messages' own timestamps (capture times)
+//! beside the MCAP log times.
 
-use crate::foxglove::{timestamp_ns, JsonRawImage, RawImage, RAW_IMAGE};
+use crate::foxglove::{
+    timestamp_ns, JsonRawImage, PoseInFrame, RawImage, POSE_IN_FRAME, RAW_IMAGE,
+};
 use base64::Engine as _;
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
@@ -16,8 +24,9 @@ use std::collections::HashMap;
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-/// One frame of a recording.
+/// One frame of a recording, converted.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct McapFrame {
     /// The image's timestamp (its capture time), ns.
@@ -26,6 +35,69 @@ pub struct McapFrame {
     pub height: u32,
     /// Packed RGB8, `width * height * 3` bytes.
     pub rgb: Vec<u8>,
+}
+
+/// One image message as recorded (not converted yet); its encoding and geometry
+/// were checked when it was read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct McapImage {
+    /// The image's own timestamp (its capture time), ns; 0 when it has none.
+    pub t_ns: u64,
+    /// When the recorder logged it (MCAP `log_time`), ns.
+    pub log_ns: u64,
+    pub width: u32,
+    pub height: u32,
+    /// `rgb8`, `bgr8`, `mono8` (or the OpenCV spellings `8UC3`, `8UC1`); others are
+    /// refused by [`McapImage::check`].
+    pub encoding: String,
+    /// Bytes from one row to the next in `pixels`.
+    pub step: u32,
+    pub pixels: Vec<u8>,
+}
+
+impl McapImage {
+    /// Bytes of the packed RGB8 frame.
+    pub fn rgb_len(&self) -> usize {
+        self.width as usize * self.height as usize * 3
+    }
+
+    /// Checks the encoding and that the pixels cover the geometry.
+    pub fn check(&self) -> Result<(), String> {
+        geometry(
+            &self.pixels,
+            self.width,
+            self.height,
+            self.step,
+            &self.encoding,
+        )
+        .map(|_| ())
+    }
+
+    /// Writes the frame as packed RGB8 into `out` ([`Self::rgb_len`] bytes).
+    pub fn write_rgb(&self, out: &mut [u8]) -> Result<(), String> {
+        let enc = self.encoding.as_str();
+        write_packed_rgb(&self.pixels, self.width, self.height, self.step, enc, out)
+    }
+}
+
+/// One pose message (`foxglove.PoseInFrame`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct McapPose {
+    pub topic: Arc<str>,
+    /// The pose's timestamp, ns.
+    pub t_ns: u64,
+    pub log_ns: u64,
+    /// The camera in the target frame, m.
+    pub position: [f64; 3],
+    /// R_TC as (w, x, y, z), normalised.
+    pub wxyz: [f64; 4],
+}
+
+/// A message of a recording that replay understands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum McapItem {
+    Image(McapImage),
+    Pose(McapPose),
 }
 
 /// Why a recording (or one message of it) could not be read.
@@ -53,25 +125,43 @@ pub enum McapSourceError {
         sequence: u32,
         why: String,
     },
+    #[error("{path}: pose message {sequence} on {topic}: {why}")]
+    BadPose {
+        path: PathBuf,
+        topic: String,
+        sequence: u32,
+        why: String,
+    },
 }
 
-/// How an image channel's messages are encoded.
+impl McapSourceError {
+    /// A bad message: the reading goes on after it (the other kinds end it).
+    pub fn is_message(&self) -> bool {
+        matches!(self, Self::BadImage { .. } | Self::BadPose { .. })
+    }
+}
+
+/// What a channel carries and how it is encoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum ImageEncoding {
-    Protobuf,
-    Json,
+enum ChannelKind {
+    ProtobufImage,
+    JsonImage,
+    JsonPose,
 }
 
-/// The frames of the MCAP file at `path`, in file order. Opening fails on a missing or
-/// unreadable file; a malformed message is an `Err` item and the iteration goes on; a
-/// damaged file structure ends the iteration after its `Err` item.
-pub fn read_mcap_frames(path: &Path) -> Result<McapFrames, McapSourceError> {
-    let mut file = File::open(path).map_err(|source| McapSourceError::Open {
-        path: path.to_path_buf(),
-        source,
-    })?;
+/// The image and pose messages of the MCAP file at `path`, in file order. Opening
+/// fails on a missing or unreadable file; a malformed message is an `Err` item and
+/// the iteration goes on; a damaged file structure ends the iteration after its
+/// `Err` item. Messages of other channels are passed over.
+pub fn read_mcap(path: &Path) -> Result<McapMessages, McapSourceError> {
+    let open = || {
+        File::open(path).map_err(|source| McapSourceError::Open {
+            path: path.to_path_buf(),
+            source,
+        })
+    };
     let mut magic = [0u8; 8];
-    let looks_like_mcap = file.read_exact(&mut magic).is_ok() && &magic == b"\x89MCAP0\r\n";
+    let looks_like_mcap = open()?.read_exact(&mut magic).is_ok() && &magic == b"\x89MCAP0\r\n";
     if !looks_like_mcap {
         return Err(McapSourceError::Mcap {
             path: path.to_path_buf(),
@@ -79,13 +169,9 @@ pub fn read_mcap_frames(path: &Path) -> Result<McapFrames, McapSourceError> {
         });
     }
     // Start again from the beginning: the reader checks the magic itself.
-    let file = File::open(path).map_err(|source| McapSourceError::Open {
+    Ok(McapMessages {
         path: path.to_path_buf(),
-        source,
-    })?;
-    Ok(McapFrames {
-        path: path.to_path_buf(),
-        file,
+        file: open()?,
         reader: LinearReader::new(),
         schemas: HashMap::new(),
         channels: HashMap::new(),
@@ -93,108 +179,162 @@ pub fn read_mcap_frames(path: &Path) -> Result<McapFrames, McapSourceError> {
     })
 }
 
-/// Iterator over the frames of one recording.
-pub struct McapFrames {
+/// The frames of the MCAP file at `path` converted to packed RGB8, in file order
+/// (poses are passed over); errors as in [`read_mcap`].
+pub fn read_mcap_frames(path: &Path) -> Result<McapFrames, McapSourceError> {
+    Ok(McapFrames {
+        inner: read_mcap(path)?,
+    })
+}
+
+/// Iterator over the image and pose messages of one recording.
+pub struct McapMessages {
     path: PathBuf,
     file: File,
     reader: LinearReader,
     /// schema id -> (name, encoding)
     schemas: HashMap<u16, (String, String)>,
-    /// channel id -> (topic, encoding) for image channels only
-    channels: HashMap<u16, (String, ImageEncoding)>,
+    /// channel id -> (topic, kind) for image and pose channels only
+    channels: HashMap<u16, (Arc<str>, ChannelKind)>,
     done: bool,
 }
 
-impl Iterator for McapFrames {
-    type Item = Result<McapFrame, McapSourceError>;
+impl McapMessages {
+    fn fail(&mut self, e: McapSourceError) -> Option<Result<McapItem, McapSourceError>> {
+        self.done = true;
+        Some(Err(e))
+    }
+}
+
+impl Iterator for McapMessages {
+    type Item = Result<McapItem, McapSourceError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         while !self.done {
             let event = match self.reader.next_event()? {
                 Ok(e) => e,
                 Err(source) => {
-                    self.done = true;
-                    return Some(Err(McapSourceError::Mcap {
-                        path: self.path.clone(),
-                        source,
-                    }));
+                    let path = self.path.clone();
+                    return self.fail(McapSourceError::Mcap { path, source });
                 }
             };
-            match event {
+            let (opcode, data) = match event {
                 LinearReadEvent::ReadRequest(need) => {
                     match self.file.read(self.reader.insert(need)) {
                         Ok(n) => self.reader.notify_read(n),
                         Err(source) => {
-                            self.done = true;
-                            return Some(Err(McapSourceError::Io {
-                                path: self.path.clone(),
-                                source,
-                            }));
+                            let path = self.path.clone();
+                            return self.fail(McapSourceError::Io { path, source });
                         }
                     }
+                    continue;
                 }
-                LinearReadEvent::Record { opcode, data } => {
-                    let record = match mcap::parse_record(opcode, data) {
-                        Ok(r) => r,
-                        Err(source) => {
-                            self.done = true;
-                            return Some(Err(McapSourceError::Mcap {
-                                path: self.path.clone(),
-                                source,
-                            }));
+                LinearReadEvent::Record { opcode, data } => (opcode, data),
+            };
+            let record = match mcap::parse_record(opcode, data) {
+                Ok(r) => r,
+                Err(source) => {
+                    let path = self.path.clone();
+                    return self.fail(McapSourceError::Mcap { path, source });
+                }
+            };
+            match record {
+                Record::Schema { header, .. } => {
+                    self.schemas
+                        .insert(header.id, (header.name, header.encoding));
+                }
+                Record::Channel(c) => {
+                    let schema = self.schemas.get(&c.schema_id);
+                    let kind = match (schema, c.message_encoding.as_str()) {
+                        (Some((name, enc)), "protobuf")
+                            if name == RAW_IMAGE && enc == "protobuf" =>
+                        {
+                            Some(ChannelKind::ProtobufImage)
                         }
+                        (Some((name, _)), "json") if name == RAW_IMAGE => {
+                            Some(ChannelKind::JsonImage)
+                        }
+                        (Some((name, _)), "json") if name == POSE_IN_FRAME => {
+                            Some(ChannelKind::JsonPose)
+                        }
+                        _ => None,
                     };
-                    match record {
-                        Record::Schema { header, .. } => {
-                            self.schemas
-                                .insert(header.id, (header.name, header.encoding));
-                        }
-                        Record::Channel(c) => {
-                            let schema = self.schemas.get(&c.schema_id);
-                            let encoding = match (schema, c.message_encoding.as_str()) {
-                                (Some((name, enc)), "protobuf")
-                                    if name == RAW_IMAGE && enc == "protobuf" =>
-                                {
-                                    Some(ImageEncoding::Protobuf)
-                                }
-                                (Some((name, _)), "json") if name == RAW_IMAGE => {
-                                    Some(ImageEncoding::Json)
-                                }
-                                _ => None,
-                            };
-                            if let Some(enc) = encoding {
-                                self.channels.insert(c.id, (c.topic, enc));
-                            }
-                        }
-                        Record::Message { header, data } => {
-                            if let Some((topic, enc)) = self.channels.get(&header.channel_id) {
-                                let bad = |why: String| McapSourceError::BadImage {
-                                    path: self.path.clone(),
-                                    topic: topic.clone(),
-                                    sequence: header.sequence,
-                                    why,
-                                };
-                                return Some(decode_image(&data, *enc).map_err(bad));
-                            }
-                        }
-                        _ => {}
+                    if let Some(kind) = kind {
+                        self.channels.insert(c.id, (c.topic.into(), kind));
                     }
                 }
+                Record::Message { header, data } => {
+                    let Some((topic, kind)) = self.channels.get(&header.channel_id) else {
+                        continue;
+                    };
+                    let (path, topic_s, seq) =
+                        (self.path.clone(), topic.to_string(), header.sequence);
+                    return Some(match kind {
+                        ChannelKind::JsonPose => decode_pose(&data, topic.clone(), header.log_time)
+                            .map(McapItem::Pose)
+                            .map_err(|why| McapSourceError::BadPose {
+                                path,
+                                topic: topic_s,
+                                sequence: seq,
+                                why,
+                            }),
+                        image => decode_image(&data, *image, header.log_time)
+                            .map(McapItem::Image)
+                            .map_err(|why| McapSourceError::BadImage {
+                                path,
+                                topic: topic_s,
+                                sequence: seq,
+                                why,
+                            }),
+                    });
+                }
+                _ => {}
             }
         }
         None
     }
 }
 
-/// One image message -> a packed RGB8 frame.
-fn decode_image(data: &[u8], enc: ImageEncoding) -> Result<McapFrame, String> {
-    let (t_ns, width, height, encoding, step, pixels) = match enc {
-        ImageEncoding::Protobuf => {
-            let m = RawImage::decode(data).map_err(|e| format!("bad protobuf: {e}"))?;
-            let t = m.timestamp.as_ref().map(timestamp_ns).unwrap_or(0);
-            (t, m.width, m.height, m.encoding, m.step, m.data)
+/// Iterator over the frames of one recording, converted to packed RGB8.
+pub struct McapFrames {
+    inner: McapMessages,
+}
+
+impl Iterator for McapFrames {
+    type Item = Result<McapFrame, McapSourceError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            match self.inner.next()? {
+                Ok(McapItem::Image(img)) => {
+                    let rgb =
+                        to_packed_rgb(&img.pixels, img.width, img.height, img.step, &img.encoding);
+                    return Some(match rgb {
+                        Ok(rgb) => Ok(McapFrame {
+                            t_ns: img.t_ns,
+                            width: img.width,
+                            height: img.height,
+                            rgb,
+                        }),
+                        Err(why) => Err(McapSourceError::BadImage {
+                            path: self.inner.path.clone(),
+                            topic: String::new(),
+                            sequence: 0,
+                            why,
+                        }),
+                    });
+                }
+                Ok(McapItem::Pose(_)) | Err(McapSourceError::BadPose { .. }) => continue,
+                Err(e) => return Some(Err(e)),
+            }
         }
-        ImageEncoding::Json => {
+    }
+}
+
+/// One image message, still in its recorded encoding, checked.
+fn decode_image(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage, String> {
+    let (t_ns, width, height, encoding, step, pixels) = match kind {
+        ChannelKind::JsonImage => {
             let m: JsonRawImage =
                 serde_json::from_slice(data).map_err(|e| format!("bad JSON: {e}"))?;
             let px = base64::engine::general_purpose::STANDARD
@@ -202,24 +342,57 @@ fn decode_image(data: &[u8], enc: ImageEncoding) -> Result<McapFrame, String> {
                 .map_err(|e| format!("bad base64 data: {e}"))?;
             (m.timestamp.ns(), m.width, m.height, m.encoding, m.step, px)
         }
+        _ => {
+            let m = RawImage::decode(data).map_err(|e| format!("bad protobuf: {e}"))?;
+            let t = m.timestamp.as_ref().map(timestamp_ns).unwrap_or(0);
+            (t, m.width, m.height, m.encoding, m.step, m.data)
+        }
     };
-    let rgb = to_packed_rgb(&pixels, width, height, step, &encoding)?;
-    Ok(McapFrame {
+    let image = McapImage {
         t_ns,
+        log_ns,
         width,
         height,
-        rgb,
+        encoding,
+        step,
+        pixels,
+    };
+    image.check()?;
+    Ok(image)
+}
+
+/// One pose message; the quaternion must be finite and near unit length (it is
+/// normalised), the position finite.
+fn decode_pose(data: &[u8], topic: Arc<str>, log_ns: u64) -> Result<McapPose, String> {
+    let m: PoseInFrame = serde_json::from_slice(data).map_err(|e| format!("bad JSON: {e}"))?;
+    let p = m.pose.position;
+    let q = m.pose.orientation;
+    let position = [p.x, p.y, p.z];
+    let wxyz = [q.w, q.x, q.y, q.z];
+    let norm = wxyz.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let finite = position.iter().all(|v| v.is_finite()) && norm.is_finite();
+    if !(finite && (0.5..2.0).contains(&norm)) {
+        return Err(format!(
+            "not a pose: position {position:?}, quaternion {wxyz:?}"
+        ));
+    }
+    Ok(McapPose {
+        topic,
+        t_ns: m.timestamp.ns(),
+        log_ns,
+        position,
+        wxyz: wxyz.map(|v| v / norm),
     })
 }
 
-/// De-strides and converts `pixels` to packed RGB8.
-pub fn to_packed_rgb(
+/// Bytes per pixel of an image encoding, and bytes the pixels must hold.
+fn geometry(
     pixels: &[u8],
     width: u32,
     height: u32,
     step: u32,
     encoding: &str,
-) -> Result<Vec<u8>, String> {
+) -> Result<usize, String> {
     let bpp = match encoding {
         "rgb8" | "bgr8" | "8UC3" => 3,
         "mono8" | "8UC1" => 1,
@@ -241,16 +414,57 @@ pub fn to_packed_rgb(
     if pixels.len() < need {
         return Err(format!("{} bytes of pixels, {need} needed", pixels.len()));
     }
-    let mut out = Vec::with_capacity(w * h * 3);
-    for y in 0..h {
-        let r = &pixels[y * step..y * step + row];
+    Ok(bpp)
+}
+
+/// De-strides and converts `pixels` into packed RGB8 in `out` (exactly
+/// `width * height * 3` bytes).
+pub fn write_packed_rgb(
+    pixels: &[u8],
+    width: u32,
+    height: u32,
+    step: u32,
+    encoding: &str,
+    out: &mut [u8],
+) -> Result<(), String> {
+    let bpp = geometry(pixels, width, height, step, encoding)?;
+    let (w, step) = (width as usize, step as usize);
+    if out.len() != w * height as usize * 3 {
+        return Err(format!(
+            "destination holds {} bytes, a {width}x{height} RGB8 frame needs {}",
+            out.len(),
+            w * height as usize * 3
+        ));
+    }
+    for (y, dst) in out.chunks_exact_mut(w * 3).enumerate() {
+        let src = &pixels[y * step..y * step + w * bpp];
         match encoding {
-            "bgr8" => r
-                .chunks_exact(3)
-                .for_each(|p| out.extend_from_slice(&[p[2], p[1], p[0]])),
-            "mono8" | "8UC1" => r.iter().for_each(|&g| out.extend_from_slice(&[g, g, g])),
-            _ => out.extend_from_slice(r),
+            "bgr8" => dst
+                .chunks_exact_mut(3)
+                .zip(src.chunks_exact(3))
+                .for_each(|(d, s)| {
+                    d.copy_from_slice(&[s[2], s[1], s[0]]);
+                }),
+            "mono8" | "8UC1" => dst
+                .chunks_exact_mut(3)
+                .zip(src)
+                .for_each(|(d, &g)| d.fill(g)),
+            _ => dst.copy_from_slice(src),
         }
     }
+    Ok(())
+}
+
+/// De-strides and converts `pixels` to packed RGB8.
+pub fn to_packed_rgb(
+    pixels: &[u8],
+    width: u32,
+    height: u32,
+    step: u32,
+    encoding: &str,
+) -> Result<Vec<u8>, String> {
+    geometry(pixels, width, height, step, encoding)?;
+    let mut out = vec![0u8; width as usize * height as usize * 3];
+    write_packed_rgb(pixels, width, height, step, encoding, &mut out)?;
     Ok(out)
 }

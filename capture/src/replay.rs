@@ -1,10 +1,15 @@
 //! Recorded frames replayed onto the frame service, as a camera would deliver them.
 //!
-//! Paced mode hands frames out at the recorded rate (truth.csv `t_ns`) or a fixed
-//! `fps`, on absolute monotonic deadlines (no drift). Each frame is decoded straight
-//! into a loaned shared-memory slice ahead of its deadline; at the deadline it is
-//! stamped (capture time = hand-out time), its truth pose goes out on the reference
-//! service, and the frame is sent and the frame event notified.
+//! Two inputs ([`ReplayInput`]): a directory of PNG frames with its truth.csv (the
+//! layout of `shared/samples`), or an MCAP file with `foxglove.RawImage` frames and
+//! `/reference` truth (what `record` and `synth record --mcap` write; see [`mcap`]).
+//!
+//! Paced mode hands frames out at the recorded rate (truth.csv `t_ns`, the MCAP
+//! images' capture stamps) or a fixed `fps`, on absolute monotonic deadlines (no
+//! drift). Each frame is decoded straight into a loaned shared-memory slice ahead of
+//! its deadline; at the deadline it is stamped (capture time = hand-out time), its
+//! truth pose goes out on the reference service, and the frame is sent and the frame
+//! event notified.
 //!
 //! As-fast-as-possible mode decodes every frame first and then publishes them
 //! back to back with ONE frame in flight: the next frame goes out when the pose of
@@ -12,28 +17,31 @@
 //! transport ever overwriting an unread frame (the frame queue drops its oldest
 //! sample when full, by design, so that a slow subscriber never blocks the source).
 //!
-//! A frame that does not decode is logged and published flagged corrupt with an
-//! empty payload, so that every frame of the recording is accounted for downstream.
+//! A PNG that does not decode is logged and published flagged corrupt with an
+//! empty payload, so that every frame of the recording is accounted for downstream;
+//! a malformed MCAP message is named, counted and skipped at load.
 
 mod decode;
+mod input;
+pub mod mcap;
 mod outlet;
 mod recording;
 
 pub use decode::{DecodeError, PendingPng};
-pub use outlet::{FrameMeta, FrameOutlet, Sent};
+pub use input::{Opened, PassFrame, Recorded, ReplayInput};
+pub use outlet::{FrameMeta, FrameOutlet, Sent, END_LINGER};
 pub use recording::{RecordedFrame, Recording, DEFAULT_PERIOD_NS};
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use iceoryx2::prelude::PortFactory;
 use shm_config::bus::{Bus, EventListener, MessageSubscriber};
 use shm_config::{clock, PoseMsg};
 
 /// How to replay.
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
-    pub dir: PathBuf,
+    pub input: ReplayInput,
     /// Fixed rate; `None`: the recorded rate.
     pub fps: Option<f64>,
     pub looping: bool,
@@ -50,9 +58,15 @@ pub struct ReplayOptions {
 }
 
 impl ReplayOptions {
+    /// Replays the PNG recording `dir`.
     pub fn new(dir: PathBuf) -> Self {
+        Self::of(ReplayInput::Dir(dir))
+    }
+
+    /// Replays `input`, with the defaults: recorded rate, once, truth published.
+    pub fn of(input: ReplayInput) -> Self {
         Self {
-            dir,
+            input,
             fps: None,
             looping: false,
             as_fast_as_possible: false,
@@ -70,6 +84,8 @@ impl ReplayOptions {
 pub struct ReplayStats {
     pub published: u64,
     pub corrupt: u64,
+    /// Malformed messages of an MCAP file, skipped.
+    pub skipped: u64,
     /// Frames handed out after their deadline (decoding was too slow).
     pub late: u64,
     /// As fast as possible: frames whose pose never came back in time.
@@ -85,30 +101,53 @@ pub struct ReplayStats {
 pub struct Replay<'a> {
     opts: ReplayOptions,
     bus: &'a Bus,
-    recording: Recording,
+    recording: Recorded,
     outlet: FrameOutlet,
 }
 
 impl<'a> Replay<'a> {
     /// Loads the recording and opens the services (every error a setup error).
     pub fn open(opts: &ReplayOptions, bus: &'a Bus) -> anyhow::Result<Self> {
+        Self::with_recording(opts, bus, Recorded::load(&opts.input)?)
+    }
+
+    /// Opens the services for a recording already loaded from `opts.input`.
+    pub fn with_recording(
+        opts: &ReplayOptions,
+        bus: &'a Bus,
+        recording: Recorded,
+    ) -> anyhow::Result<Self> {
         Ok(Self {
-            recording: Recording::load(&opts.dir)?,
-            outlet: FrameOutlet::open(bus)?,
+            recording,
+            outlet: FrameOutlet::open(bus, "replay")?,
             opts: opts.clone(),
             bus,
         })
     }
 
+    /// The loaded recording.
+    pub fn recording(&self) -> &Recorded {
+        &self.recording
+    }
+
     /// Replays until the recording (or `max_frames`) ends or a termination signal.
     pub fn run(mut self) -> anyhow::Result<ReplayStats> {
-        let mut stats = ReplayStats::default();
+        let mut stats = ReplayStats {
+            skipped: self.recording.skipped(),
+            ..ReplayStats::default()
+        };
         let (opts, bus) = (&self.opts, self.bus);
-        wait_for_estimator(opts, bus, &self.outlet)?;
+        if opts.wait_for_estimator {
+            self.outlet.wait_for_estimator(bus, opts.wait_timeout)?;
+        }
+        self.outlet.connect();
         if opts.as_fast_as_possible {
             fast(opts, bus, &self.recording, &mut self.outlet, &mut stats)?;
         } else {
             paced(opts, bus, &self.recording, &mut self.outlet, &mut stats)?;
+        }
+        if !stats.interrupted {
+            self.outlet.linger(bus);
         }
         Ok(stats)
     }
@@ -118,81 +157,60 @@ fn terminated(bus: &Bus) -> bool {
     bus.node().wait(Duration::ZERO).is_err()
 }
 
-fn wait_for_estimator(opts: &ReplayOptions, bus: &Bus, outlet: &FrameOutlet) -> anyhow::Result<()> {
-    if !opts.wait_for_estimator {
-        return Ok(());
+/// Passes over the recording: one, or endless with `--loop`.
+fn passes(opts: &ReplayOptions) -> u64 {
+    if opts.looping {
+        u64::MAX
+    } else {
+        1
     }
-    let poses = bus.poses()?;
-    let until = clock::monotonic_ns() + opts.wait_timeout.as_nanos() as u64;
-    while poses.dynamic_config().number_of_publishers() == 0 || outlet.subscribers() == 0 {
-        if clock::monotonic_ns() > until {
-            eprintln!(
-                "replay: no estimator after {:?}; starting anyway",
-                opts.wait_timeout
-            );
-            return Ok(());
-        }
-        // Start-up only: a short sleep, not part of the frame path.
-        if bus.node().wait(Duration::from_millis(5)).is_err() {
-            return Ok(());
-        }
-    }
-    Ok(())
-}
-
-/// The frames of every pass, in order, until `max_frames`.
-fn schedule(opts: &ReplayOptions, n: usize) -> impl Iterator<Item = (u64, usize, bool)> + '_ {
-    let passes = if opts.looping { u64::MAX } else { 1 };
-    (0..passes)
-        .flat_map(move |pass| (0..n).map(move |i| (pass, i, pass > 0 && i == 0)))
-        .take(opts.max_frames.map_or(usize::MAX, |m| m as usize))
 }
 
 fn paced(
     opts: &ReplayOptions,
     bus: &Bus,
-    rec: &Recording,
+    rec: &Recorded,
     outlet: &mut FrameOutlet,
     stats: &mut ReplayStats,
 ) -> anyhow::Result<()> {
-    let t0_rec = rec.frames[0].t_ns;
+    let t0_rec = rec.first_t_ns();
     let pass_ns = match opts.fps {
-        Some(f) => (rec.frames.len() as f64 * 1e9 / f) as u64,
+        Some(f) => (rec.len() as f64 * 1e9 / f) as u64,
         None => rec.duration_ns(),
     };
+    let limit = opts.max_frames.unwrap_or(u64::MAX);
     // The first frame goes out after one decode's worth of lead time.
     let start = clock::monotonic_ns() + 20_000_000;
-    for (k, (pass, i, looped)) in schedule(opts, rec.frames.len()).enumerate() {
-        if terminated(bus) {
-            stats.interrupted = true;
-            break;
-        }
-        let f = &rec.frames[i];
-        let offset = match opts.fps {
-            Some(fps) => ((k as u64 % rec.frames.len() as u64) as f64 * 1e9 / fps) as u64,
-            None => f.t_ns - t0_rec,
-        };
-        let deadline = start + pass * pass_ns + offset;
-        let what = f.path.display().to_string();
-        let truth = opts.publish_truth.then_some(f.truth.map(|t| t.1)).flatten();
-        let meta = FrameMeta {
-            source_index: f.index,
-            source_t_ns: f.t_ns,
-            looped,
-        };
-        let sent = match PendingPng::open(&f.png, &what) {
-            Ok(png) => outlet.send(
-                (png.width(), png.height()),
-                meta,
-                Some(deadline),
-                truth.as_ref(),
-                |buf| png.decode_into(buf),
-            )?,
-            Err(e) => outlet.send((0, 0), meta, Some(deadline), truth.as_ref(), |_| Err(e))?,
-        };
-        account(stats, sent);
-        if stats.last_ns > deadline + 1_000_000 {
-            stats.late += 1;
+    for pass in 0..passes(opts) {
+        for (i, f) in rec.pass()?.enumerate() {
+            if stats.published >= limit {
+                return Ok(());
+            }
+            if terminated(bus) {
+                stats.interrupted = true;
+                return Ok(());
+            }
+            let offset = match opts.fps {
+                Some(fps) => (i as f64 * 1e9 / fps) as u64,
+                None => f.t_ns.saturating_sub(t0_rec),
+            };
+            let deadline = start + pass * pass_ns + offset;
+            let truth = f.truth.filter(|_| opts.publish_truth);
+            let meta = FrameMeta {
+                source_index: f.index,
+                source_t_ns: f.t_ns,
+                looped: pass > 0 && i == 0,
+            };
+            let sent = match f.open() {
+                Ok(o) => outlet.send(o.size(), meta, Some(deadline), truth.as_ref(), |buf| {
+                    o.fill(buf)
+                })?,
+                Err(e) => outlet.send((0, 0), meta, Some(deadline), truth.as_ref(), |_| Err(e))?,
+            };
+            account(stats, sent);
+            if stats.last_ns > deadline + 1_000_000 {
+                stats.late += 1;
+            }
         }
     }
     Ok(())
@@ -210,62 +228,77 @@ fn account(stats: &mut ReplayStats, sent: Sent) {
     }
 }
 
-/// A frame decoded ahead: width, height, packed RGB8.
-type Decoded = (u32, u32, Vec<u8>);
+/// A frame decoded ahead: what it is, and its size and packed RGB8 (or why not).
+struct Decoded {
+    meta: FrameMeta,
+    truth: Option<estimator::Pose>,
+    pixels: Result<(u32, u32, Vec<u8>), String>,
+}
+
+fn decode_all(rec: &Recorded, opts: &ReplayOptions) -> anyhow::Result<Vec<Decoded>> {
+    let decoded = rec
+        .pass()?
+        .map(|f| Decoded {
+            meta: FrameMeta {
+                source_index: f.index,
+                source_t_ns: f.t_ns,
+                looped: false,
+            },
+            truth: f.truth.filter(|_| opts.publish_truth),
+            pixels: f.open().and_then(|o| {
+                let (w, h) = o.size();
+                let mut buf = vec![0u8; w as usize * h as usize * 3];
+                o.fill(&mut buf)?;
+                Ok((w, h, buf))
+            }),
+        })
+        .collect();
+    Ok(decoded)
+}
 
 fn fast(
     opts: &ReplayOptions,
     bus: &Bus,
-    rec: &Recording,
+    rec: &Recorded,
     outlet: &mut FrameOutlet,
     stats: &mut ReplayStats,
 ) -> anyhow::Result<()> {
     // Decode everything first: the loop below only copies.
-    let decoded: Vec<Result<Decoded, DecodeError>> = rec
-        .frames
-        .iter()
-        .map(|f| {
-            let png = PendingPng::open(&f.png, &f.path.display().to_string())?;
-            let (w, h) = (png.width(), png.height());
-            let mut buf = vec![0u8; png.len()];
-            png.decode_into(&mut buf)?;
-            Ok((w, h, buf))
-        })
-        .collect();
+    let decoded = decode_all(rec, opts)?;
     let poses = bus.poses()?;
     let pose_sub: MessageSubscriber<PoseMsg> = poses
         .subscriber_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("creating the pose subscriber: {e:?}"))?;
     let pose_listener = bus.listener(&bus.event(&bus.names().poses_event)?)?;
-    for (_, i, looped) in schedule(opts, rec.frames.len()) {
-        if terminated(bus) {
-            stats.interrupted = true;
-            break;
-        }
-        let f = &rec.frames[i];
-        let truth = opts.publish_truth.then_some(f.truth.map(|t| t.1)).flatten();
-        let meta = FrameMeta {
-            source_index: f.index,
-            source_t_ns: f.t_ns,
-            looped,
-        };
-        let sent = match &decoded[i] {
-            Ok((w, h, data)) => outlet.send((*w, *h), meta, None, truth.as_ref(), |buf| {
-                buf.copy_from_slice(data);
-                Ok::<(), DecodeError>(())
-            })?,
-            Err(e) => {
-                let e = e.to_string();
-                outlet.send((0, 0), meta, None, truth.as_ref(), |_| Err(e))?
+    let limit = opts.max_frames.unwrap_or(u64::MAX);
+    for pass in 0..passes(opts) {
+        for (i, d) in decoded.iter().enumerate() {
+            if stats.published >= limit {
+                return Ok(());
             }
-        };
-        account(stats, sent);
-        let seq = match sent {
-            Sent::Frame(s) | Sent::Corrupt(s) => s,
-        };
-        if !await_pose(&pose_sub, &pose_listener, seq, opts.pose_timeout) {
-            stats.pose_timeouts += 1;
+            if terminated(bus) {
+                stats.interrupted = true;
+                return Ok(());
+            }
+            let meta = FrameMeta {
+                looped: pass > 0 && i == 0,
+                ..d.meta
+            };
+            let sent = match &d.pixels {
+                Ok((w, h, data)) => outlet.send((*w, *h), meta, None, d.truth.as_ref(), |buf| {
+                    buf.copy_from_slice(data);
+                    Ok::<(), String>(())
+                })?,
+                Err(e) => outlet.send((0, 0), meta, None, d.truth.as_ref(), |_| Err(e))?,
+            };
+            account(stats, sent);
+            let seq = match sent {
+                Sent::Frame(s) | Sent::Corrupt(s) => s,
+            };
+            if !await_pose(&pose_sub, &pose_listener, seq, opts.pose_timeout) {
+                stats.pose_timeouts += 1;
+            }
         }
     }
     Ok(())

@@ -20,7 +20,8 @@
 //! Poses may instead come from outside, one per frame (a simulated vehicle feeding
 //! poses over shared memory): [`SynthSource::with_pose_feed`] takes a closure
 //! `(frame, t_ns) -> Option<Pose>`, or call [`SynthSource::next_frame_at`] with the
-//! pose. Faults still follow the scenario's schedule.
+//! pose. Faults still follow the scenario's schedule. [`crate::live`] publishes a
+//! source live on the frame service, pose feed included.
 //!
 //! [`record`] writes `DIR/frames/NNNNNN.png` and `DIR/truth.csv` exactly as in
 //! `shared/samples` (header `frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw`);
@@ -126,21 +127,33 @@ impl SynthSource {
 
     /// Renders the next frame into `out` (`frame_bytes()` long).
     pub fn next_frame(&mut self, out: &mut [u8]) -> Result<FrameInfo, SynthError> {
+        let pose = self.next_pose()?;
+        self.next_frame_at(&pose, out)
+    }
+
+    /// The pose of the next frame (from the pose feed, else the scenario's motion),
+    /// without rendering it: a publisher knows the truth before the pixels. When the
+    /// feed gives none, the frame is consumed (counter, clock and fault schedule
+    /// advance) and [`SynthError::NoPose`] returned.
+    pub fn next_pose(&mut self) -> Result<Pose, SynthError> {
         let frame = self.next;
         let t_ns = self.scenario.t_ns(frame);
         let pose = match &mut self.feed {
             Some(feed) => feed(frame, t_ns),
             None => Some(self.scenario.pose(frame)),
         };
-        match pose {
-            Some(p) => self.next_frame_at(&p, out),
-            None => {
-                // Keep the schedule in step with the frame count.
-                self.schedule.next_kind();
-                self.next += 1;
-                Err(SynthError::NoPose { frame })
-            }
-        }
+        pose.ok_or_else(|| {
+            // Keep the schedule in step with the frame count.
+            self.schedule.next_kind();
+            self.next += 1;
+            SynthError::NoPose { frame }
+        })
+    }
+
+    /// Starts the scenario again at its first frame (same poses, faults and noise).
+    pub fn rewind(&mut self) {
+        self.next = 0;
+        self.schedule = self.scenario.schedule();
     }
 
     /// Renders the next frame seen from `pose` (an external pose for this frame).
@@ -221,6 +234,41 @@ pub struct RecordSummary {
     pub frames: u64,
     /// Frames per kind, in [`FrameKind::ALL`] order.
     pub kinds: [u64; 5],
+}
+
+impl RecordSummary {
+    /// `good 180, snow 20`: the kinds present, in [`FrameKind::ALL`] order.
+    pub fn kinds_text(&self) -> String {
+        let kinds: Vec<String> = FrameKind::ALL
+            .iter()
+            .zip(self.kinds)
+            .filter(|(_, c)| *c > 0)
+            .map(|(k, c)| format!("{k} {c}"))
+            .collect();
+        kinds.join(", ")
+    }
+}
+
+/// What a scenario holds, for `synth check`: length, rate, seed, camera, target,
+/// frames per kind and the height range.
+pub fn describe(s: &Scenario) -> String {
+    let mut out = format!(
+        "{}: {} frames at {} frames/s ({:.2} s), seed {}, camera {}x{}, target {}\n",
+        s.name,
+        s.frames,
+        s.rate,
+        s.frames as f64 / s.rate,
+        s.seed,
+        s.camera.width(),
+        s.camera.height(),
+        s.target.name
+    );
+    for (k, c) in FrameKind::ALL.iter().zip(s.kind_counts()) {
+        out += &format!("  {k:8} {c}\n");
+    }
+    let (lo, hi) = s.height_range();
+    out += &format!("  height {lo:.3} .. {hi:.3} m\n");
+    out
 }
 
 /// Records `frames` frames of `source` into `dir` (created if missing): PNGs under

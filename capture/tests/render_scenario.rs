@@ -121,6 +121,14 @@ fn bad_files_are_errors_naming_the_key() {
     let cases = [
         (format!("fps = 20\n{base}"), "fps"),
         (format!("{base}speed = 3\n"), "speed"),
+        (
+            "[motion]\nkind = \"descent\"\nhold = 1.0\nspeed = 3\n".to_string(),
+            "motion.speed",
+        ),
+        (
+            "[motion]\nkind = \"descent\"\nsway = [0, -1, 0]\n".to_string(),
+            "motion.sway",
+        ),
         (format!("rate = -1\n{base}"), "rate"),
         (format!("frames = 0\n{base}"), "frames"),
         (format!("{base}tilt = -0.1\n"), "motion.tilt"),

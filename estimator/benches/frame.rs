@@ -4,7 +4,9 @@
 //! their refusal path, and say so).
 //!
 //! Larger sensor modes (1280x960, 1920x1440) are measured for the default `moire`
-//! method on the same frame replicated 2x and 3x, with the camera scaled to match.
+//! method on the same frame replicated 2x and 3x, with the camera scaled to match, and
+//! 1920x1080 (16:9) as the 1920x1440 frame cropped to the 1080 rows around the target,
+//! its camera's principal point moved up by the rows cut away.
 //!
 //! Criterion prints the median; p99 comes from our own sample of per-call times.
 
@@ -77,6 +79,46 @@ fn upsampled(img: &RgbFrame, camera: &Camera, s: usize) -> (RgbFrame, Camera) {
     (out, scaled)
 }
 
+/// The rows `y0 .. y0 + rows` of a frame, and the camera that sees them (the same lens,
+/// the principal point moved up by `y0`).
+fn cropped(img: &RgbFrame, camera: &Camera, y0: usize, rows: usize) -> (RgbFrame, Camera) {
+    let row = 3 * img.width;
+    let out = RgbFrame {
+        width: img.width,
+        height: rows,
+        data: img.data[y0 * row..(y0 + rows) * row].to_vec(),
+    };
+    let (cu, cv) = camera.principal_point();
+    let cam = Camera::new(
+        camera.width(),
+        rows as u32,
+        camera.focal(),
+        (cu, cv - y0 as f64),
+        camera.distortion(),
+    )
+    .expect("cropped camera");
+    (out, cam)
+}
+
+/// The first row of a `rows`-high crop centred on where the lights appear.
+fn crop_start(camera: &Camera, target: &Target, pose: &Pose, rows: usize) -> usize {
+    let v: Vec<f64> = target
+        .light_positions()
+        .iter()
+        .filter_map(|c| camera.project(&pose.target_to_camera(&Vector3::new(c.x, c.y, 0.0))))
+        .map(|p| p.y)
+        .collect();
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mid = if lo <= hi {
+        0.5 * (lo + hi)
+    } else {
+        camera.height() as f64 / 2.0
+    };
+    let top = (mid - rows as f64 / 2.0).round().max(0.0) as usize;
+    top.min(camera.height() as usize - rows)
+}
+
 /// Benchmarks one method on one frame: criterion's median, then our own p99.
 fn bench_one(c: &mut Criterion, name: &str, mut est: Estimator, img: &RgbFrame, truth: &Pose) {
     let image = img.view().expect("frame");
@@ -132,6 +174,17 @@ fn bench(c: &mut Criterion) {
         );
         bench_one(c, &name, est, &big, &truth);
     }
+    let (big, cam) = upsampled(&img, &camera, 3);
+    let y0 = crop_start(&cam, &target, &truth, 1080);
+    let (wide, cam) = cropped(&big, &cam, y0, 1080);
+    let name = format!("frame_to_pose/moire/{}x{}", wide.width, wide.height);
+    let est = Estimator::new(
+        cam,
+        target.clone(),
+        Method::Moire,
+        EstimatorOptions::default(),
+    );
+    bench_one(c, &name, est, &wide, &truth);
 }
 
 criterion_group! {

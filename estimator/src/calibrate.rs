@@ -41,6 +41,9 @@ pub struct StripCalibration {
     pub psi_after: f64,
     pub rms_before: f64,
     pub rms_after: f64,
+    /// False when k was asked for but the windows' phase excursions spread too little
+    /// to fit it (the poses were too alike): psi was fitted alone, k kept.
+    pub k_fitted: bool,
 }
 
 /// Why a calibration could not be made.
@@ -48,7 +51,7 @@ pub struct StripCalibration {
 pub enum CalibrationError {
     #[error("strip `{0}`: no usable window in any frame (is it in view at the reference poses?)")]
     NoWindows(String),
-    #[error("strip `{0}`: the windows span too little phase excursion to fit k (fit psi only)")]
+    #[error("strip `{0}`: the windows' phases cannot be fitted (no weight)")]
     NoSpread(String),
     #[error("strip `{name}`: fitted k = {k:.4} is implausible (the file's k is too far off)")]
     BadK { name: String, k: f64 },
@@ -95,7 +98,7 @@ impl Calibrator {
         let settings = DemodSettings {
             margin: self.margin + 0.75 * footprint,
             second_harmonic: true,
-            rulings: false,
+            nuisance: false,
         };
         let mut added = 0;
         for (i, s) in self.strips.iter().enumerate() {
@@ -128,7 +131,14 @@ impl Calibrator {
                 .iter()
                 .map(|x| centre + wrap(x.residual - centre))
                 .collect();
-            let (slope, offset) = weighted_line(samples, &eps, self.fit_k)
+            // A strip seen from too alike poses cannot tell k from psi: psi alone then.
+            let with_k = self
+                .fit_k
+                .then(|| weighted_line(samples, &eps, true))
+                .flatten();
+            let k_fitted = with_k.is_some();
+            let (slope, offset) = with_k
+                .or_else(|| weighted_line(samples, &eps, false))
                 .ok_or_else(|| CalibrationError::NoSpread(strip.name.clone()))?;
             let rms = |f: &dyn Fn(usize) -> f64| {
                 (eps.iter()
@@ -160,6 +170,7 @@ impl Calibrator {
                     psi_after,
                     rms_before,
                     rms_after,
+                    k_fitted,
                 });
                 g.k = k_after;
                 g.phase_offset = psi_after;
@@ -179,6 +190,9 @@ fn weighted_line(samples: &[Sample], eps: &[f64], fit_slope: bool) -> Option<(f6
         sy += w * e;
         sxx += w * x.excursion * x.excursion;
         sxy += w * x.excursion * e;
+    }
+    if !(sw > 0.0) || !sw.is_finite() {
+        return None;
     }
     if !fit_slope {
         return Some((0.0, sy / sw));

@@ -137,7 +137,7 @@ impl Estimator {
         let lights = self.finder.find(image, &self.camera, &self.target)?;
         self.last_lights = Some(lights);
         let fit = lights.fit;
-        self.sane(&fit.pose, &lights)?;
+        self.sane(&fit.pose, &lights, &self.camera)?;
         let fix = match &mut self.solver {
             Solver::Lights => Fix {
                 pose: fit.pose,
@@ -148,18 +148,24 @@ impl Estimator {
             Solver::Thesis(s) => s.solve(&observation(image, &lights, t_ns), reference)?,
             Solver::Moire(s) => s.solve(&observation(image, &lights, t_ns), reference)?,
         };
-        self.sane(&fix.pose, &lights)?;
+        // The moire solver may have learnt that the camera file is off: where its pose
+        // puts the lights is checked through the lens it used.
+        let lens = match &self.solver {
+            Solver::Moire(s) => s.fix_camera(),
+            _ => &self.camera,
+        };
+        self.sane(&fix.pose, &lights, lens)?;
         Ok(fix)
     }
 
     /// The checks every returned pose passes.
-    fn sane(&self, pose: &Pose, lights: &LightSet) -> Result<(), Reason> {
+    fn sane(&self, pose: &Pose, lights: &LightSet, camera: &Camera) -> Result<(), Reason> {
         if !pose.is_finite() || pose.position.z < self.options.min_height {
             return Err(Reason::FitFailed);
         }
         for (w, px) in self.target.light_positions().iter().zip(&lights.pixels) {
             let p = pose.target_to_camera(&Vector3::new(w.x, w.y, 0.0));
-            match self.camera.project(&p) {
+            match camera.project(&p) {
                 Some(q) if (q - px).norm() <= self.options.max_light_error_px => {}
                 _ => return Err(Reason::FitFailed),
             }

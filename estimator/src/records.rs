@@ -281,12 +281,8 @@ pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>, RecordError> {
     let idx = ["x", "y", "z", "qw", "qx", "qy", "qz"].map(|n| cols.need(n));
     let idx = idx_all(idx)?;
     let mut rows = Vec::new();
-    for (i, rec) in reader.records().enumerate() {
-        let line = i as u64 + 2;
-        let rec = rec.map_err(|e| RecordError::Csv {
-            path: cols.path.clone(),
-            detail: e.to_string(),
-        })?;
+    for row in records(&mut reader, &cols) {
+        let (line, rec) = row?;
         let kind_s = rec.get(k).unwrap_or("");
         let kind = FrameKind::parse(kind_s).ok_or_else(|| cols.bad(line, "kind", kind_s))?;
         rows.push(TruthRow {
@@ -297,6 +293,20 @@ pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>, RecordError> {
         });
     }
     Ok(rows)
+}
+
+/// The data rows of a CSV with their 1-based line numbers (the header is line 1).
+fn records<'r>(
+    reader: &'r mut csv::Reader<std::fs::File>,
+    cols: &'r Columns,
+) -> impl Iterator<Item = Result<(u64, csv::StringRecord), RecordError>> + 'r {
+    reader.records().enumerate().map(move |(i, rec)| {
+        rec.map(|r| (i as u64 + 2, r))
+            .map_err(|e| RecordError::Csv {
+                path: cols.path.clone(),
+                detail: e.to_string(),
+            })
+    })
 }
 
 fn idx_all(idx: [Result<usize, RecordError>; 7]) -> Result<[usize; 7], RecordError> {
@@ -331,12 +341,8 @@ pub fn read_poses(path: &Path) -> Result<Vec<PoseRow>, RecordError> {
         cols.index("reacquired"),
     );
     let mut rows = Vec::new();
-    for (i, rec) in reader.records().enumerate() {
-        let line = i as u64 + 2;
-        let rec = rec.map_err(|e| RecordError::Csv {
-            path: cols.path.clone(),
-            detail: e.to_string(),
-        })?;
+    for row in records(&mut reader, &cols) {
+        let (line, rec) = row?;
         let valid: u8 = cols.num(&rec, line, v)?;
         let pose = match valid {
             0 => None,

@@ -111,38 +111,51 @@ fn reacquisition_after_a_blackout_derives_the_integers_again() {
     let mut rng = Lcg(11);
     let mut solver = MoireSolver::new(Camera::default_eyecam(), Target::default_thesis());
     let mut reacquired_after_gap = false;
+    let mut refused = 0;
+    // The first fix, and the first after any frame without one, must be a
+    // re-acquisition with integers derived afresh; the others are tracked.
+    let mut expect_reacquired = true;
     for (i, (row, frame)) in set.frames.iter().enumerate() {
         // A blackout of 20 frames (1 s) in the middle of the descent: no target seen.
         if (30..50).contains(&i) {
             solver.lose();
+            expect_reacquired = true;
             continue;
         }
         let seed = perturbed(&row.pose, &mut rng);
-        let fix = solver
-            .solve(&observe(row, frame, seed, &mut rng), None)
-            .expect("a good frame gives a fix");
+        let fix = match solver.solve(&observe(row, frame, seed, &mut rng), None) {
+            Ok(fix) => fix,
+            Err(e) => {
+                // The synthetic lights carry 0.05 px noise (five times the light
+                // stage's): a frame whose lights then disagree with the fringes may be
+                // refused as too loose, never given wrong.
+                assert_eq!(e, Reason::WeakFringes, "frame {}", row.frame);
+                refused += 1;
+                expect_reacquired = true;
+                continue;
+            }
+        };
         assert!(
             close(&fix.pose, &row.pose),
             "frame {}: wrong pose",
             row.frame
         );
-        match i {
-            0 | 50 => {
-                assert!(
-                    fix.reacquired,
-                    "frame {}: first fix after no fix",
-                    row.frame
-                );
-                assert_eq!(fix.integers, IntegerSource::SelfSeeded);
-                reacquired_after_gap |= i == 50;
-            }
-            _ => {
-                assert!(!fix.reacquired);
-                assert_eq!(fix.integers, IntegerSource::Tracked, "frame {}", row.frame);
-            }
+        if expect_reacquired {
+            assert!(
+                fix.reacquired,
+                "frame {}: first fix after no fix",
+                row.frame
+            );
+            assert_eq!(fix.integers, IntegerSource::SelfSeeded);
+            reacquired_after_gap |= i >= 50;
+        } else {
+            assert!(!fix.reacquired);
+            assert_eq!(fix.integers, IntegerSource::Tracked, "frame {}", row.frame);
         }
+        expect_reacquired = false;
     }
     assert!(reacquired_after_gap);
+    assert!(refused <= 3, "{refused} frames refused");
 }
 
 #[test]

@@ -5,6 +5,7 @@
 //! within 0.5 mm and angles within 0.3 degrees.
 mod moire_common;
 use estimator::light::LightFinder;
+use estimator::moire::MoireConfig;
 use estimator::pnp::solve_planar;
 use estimator::{Camera, MoireSolver, Observation, Target};
 use moire_common::*;
@@ -12,10 +13,14 @@ use std::time::Instant;
 
 /// Runs a set through lights + moire; `solver_camera` is the file the estimator holds.
 fn run(set: &str, solver_camera: &Camera) -> Option<Errors> {
+    run_with(set, solver_camera, MoireConfig::default())
+}
+
+fn run_with(set: &str, solver_camera: &Camera, config: MoireConfig) -> Option<Errors> {
     let dir = sample_dir(set)?;
     let target = Target::default_thesis();
     let mut finder = LightFinder::default();
-    let mut solver = MoireSolver::new(solver_camera.clone(), target.clone());
+    let mut solver = MoireSolver::with_config(solver_camera.clone(), target.clone(), config);
     let mut errs = Errors::default();
     let verbose = std::env::var("MOIRE_VERBOSE").is_ok();
     for row in read_truth(&dir) {
@@ -125,18 +130,28 @@ fn samples_meet_the_bars() {
     }
 }
 
-/// The frames were rendered with the shipped camera; the estimator is handed a file a
-/// percent off in focal length, principal point and k1.
-#[test]
-fn a_camera_file_a_percent_off_keeps_the_position() {
+/// The shipped camera with focal length, principal point and k1 a percent off.
+fn camera_a_percent_off() -> Camera {
     let cam = Camera::default_eyecam();
     let (fx, fy) = cam.focal();
     let (cu, cv) = cam.principal_point();
     let mut d = cam.distortion();
     d.k1 *= 1.01;
-    let off = cam
-        .with_intrinsics((fx * 1.01, fy * 1.01), (cu * 1.01, cv * 0.99), d)
-        .unwrap();
+    cam.with_intrinsics((fx * 1.01, fy * 1.01), (cu * 1.01, cv * 0.99), d)
+        .unwrap()
+}
+
+/// The frames were rendered with the shipped camera; the estimator is handed a file a
+/// percent off in focal length, principal point and k1. Every frame tests the file:
+/// those that contradict it are fitted with the lens free under what was learnt of it
+/// so far, their uncertainty including the lens's, and the lens is learnt over frames.
+/// A frame from 0.3-0.5 m fixes the focal length to about 0.05 %, so the static set
+/// (which starts low) is valid almost from its first frame; from 0.85 m one frame fixes
+/// it to only 0.1 % (0.9 mm of height), so the flight's opening hover is refused until
+/// enough views are in (about 35 frames).
+#[test]
+fn a_camera_file_a_percent_off_keeps_the_position() {
+    let off = camera_a_percent_off();
     let mut results = Vec::new();
     for set in ["static", "flight"] {
         let Some(e) = run(set, &off) else { return };
@@ -144,9 +159,23 @@ fn a_camera_file_a_percent_off_keeps_the_position() {
         results.push((set, e));
     }
     for (set, e) in &results {
-        // Until the solver has learnt the lens from a few frames, frames that disagree
-        // with the file are refused (never given wrong): the bar here is on the poses
-        // given, with at least half the frames valid.
-        assert_bars(e, set, 0.5e-3, 0.3, 0.3, 0.5);
+        let min_valid = if *set == "static" { 0.9 } else { 0.5 };
+        assert_bars(e, set, 0.5e-3, 0.3, 0.3, min_valid);
+    }
+}
+
+/// With lens learning off, a file a percent off is never trusted blindly: held to the
+/// file, the height would be a percent off (4 to 8 mm); every frame whose fringes
+/// contradict the file is refused instead, and any pose given meets the bars.
+#[test]
+fn a_camera_file_a_percent_off_without_learning_gives_no_wrong_pose() {
+    let mut config = MoireConfig::default();
+    config.lens.learn = false;
+    for set in ["static", "flight"] {
+        let Some(e) = run_with(set, &camera_a_percent_off(), config) else {
+            return;
+        };
+        e.print(&format!("{set} (camera file 1 % off, no learning)"));
+        assert_bars(&e, set, 0.5e-3, 0.3, 0.3, 0.0);
     }
 }

@@ -122,6 +122,14 @@ fn main() {
     if let Err(e) = perf::plot::register_font() {
         eprintln!("criterion plots will fail: {e}");
     }
+    println!(
+        "receivers: {}",
+        if perf::hop::receivers_realtime() {
+            "SCHED_FIFO"
+        } else {
+            "normal scheduling (SCHED_FIFO refused)"
+        }
+    );
     benches();
     Criterion::default().configure_from_args().final_summary();
     print_summary();

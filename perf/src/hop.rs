@@ -11,6 +11,18 @@
 //!   the listener. Cost independent of the frame size: zero copy.
 //! - unix socket: the same bytes written into a `UnixStream` and read into the
 //!   receiver's buffer: two copies through the kernel, proportional to the size.
+//!
+//! What is and is not in the hop:
+//! - Writing the pixels is the producer's work (a decoder or the renderer writes
+//!   straight into the loan) and is measured by the process set as "capture ->
+//!   frame sent"; the hop starts when the frame is ready. So the iceoryx2 sender
+//!   loans uninitialised memory and writes only the markers the receiver checks, as
+//!   iceoryx2's own benchmarks do. Filling 25 MB before each send would also leave
+//!   the receiver idle for milliseconds, and what would then be timed is how fast
+//!   an idle CPU wakes, not the transport (measure that with a `gap`).
+//! - Both receivers run under SCHED_FIFO when the system allows it, as the
+//!   estimator does in the process set ([`shm_config::sched`]); otherwise a busy
+//!   machine's time slices, not the transport, make the tail.
 
 use anyhow::{anyhow, Context, Result};
 use iceoryx2::prelude::*;
@@ -44,17 +56,22 @@ pub trait Hop {
     fn hop(&mut self) -> Result<u64>;
 }
 
-/// Runs `warmup` untimed hops, then `count` timed ones, into a latency histogram.
+/// Runs `warmup` untimed hops, then `count` timed ones, into a latency histogram;
+/// `gap` is slept before each hop (not timed).
 pub fn measure(
     hop: &mut dyn Hop,
     warmup: usize,
     count: usize,
+    gap: Duration,
 ) -> Result<hdrhistogram::Histogram<u64>> {
     for _ in 0..warmup {
         hop.hop()?;
     }
     let mut h = crate::latency::new_histogram();
     for _ in 0..count {
+        if !gap.is_zero() {
+            std::thread::sleep(gap);
+        }
         crate::latency::record(&mut h, hop.hop()?);
     }
     Ok(h)
@@ -144,16 +161,21 @@ impl IceoryxHop {
     fn send(&mut self, sequence: u64) -> Result<()> {
         let mut sample = self
             .publisher
-            .loan_slice(self.size)
+            .loan_slice_uninit(self.size)
             .map_err(|e| anyhow!("loaning a sample: {e:?}"))?;
         let payload = sample.payload_mut();
         let m = marker(sequence);
         if let Some(first) = payload.first_mut() {
-            *first = m;
+            first.write(m);
         }
         if let Some(last) = payload.last_mut() {
-            *last = m;
+            last.write(m);
         }
+        // SAFETY: the payload is bytes of a shared-memory segment the OS handed out
+        // zero-filled (every bit pattern is a valid u8); only the two marker bytes
+        // carry meaning and both were written above. The pixels in between are the
+        // producer's work, outside the hop (module doc).
+        let mut sample = unsafe { sample.assume_init() };
         *sample.user_header_mut() = HopHeader {
             sequence,
             sent_ns: monotonic_ns(),
@@ -191,6 +213,23 @@ fn open_event(
         .event()
         .open_or_create()
         .map_err(|e| anyhow!("opening {name}: {e:?}"))
+}
+
+/// SCHED_FIFO priority of the receiving threads (the process set's default).
+const RECEIVER_PRIORITY: u8 = 10;
+
+/// Puts the calling receiver thread under SCHED_FIFO, as the estimator runs in the
+/// process set (see the module doc); refused without privileges, then it stays normal.
+fn realtime_receiver() {
+    let _ = shm_config::sched::make_realtime(RECEIVER_PRIORITY, false);
+}
+
+/// Whether the receiver threads get SCHED_FIFO here (probed on a thread of its own:
+/// `sched_setscheduler(0, ..)` changes only the calling thread).
+pub fn receivers_realtime() -> bool {
+    std::thread::spawn(|| shm_config::sched::make_realtime(RECEIVER_PRIORITY, false).is_ok())
+        .join()
+        .unwrap_or(false)
 }
 
 /// The subscriber thread: its own node and ports (iceoryx2 ports stay in their thread).
@@ -233,6 +272,7 @@ fn iceoryx_receiver(
             return;
         }
     };
+    realtime_receiver();
     let _ = ready.send(Ok(()));
     let mut stop = false;
     let _ = waitset.wait_and_process(|id| {
@@ -302,6 +342,7 @@ impl SocketHop {
         let thread = std::thread::Builder::new()
             .name("hop-socket".into())
             .spawn(move || {
+                realtime_receiver();
                 let mut buf = vec![0u8; size];
                 let mut head = [0u8; 16];
                 // A failed read is the sender closing: the end of the benchmark.

@@ -3,7 +3,7 @@
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use perf::display::render;
-use perf::hop::{measure, IceoryxHop, SocketHop, FRAME_SIZES};
+use perf::hop::{measure, receivers_realtime, IceoryxHop, SocketHop, FRAME_SIZES};
 use perf::monitor::{run, MonitorOptions};
 use shm_config::config::SystemConfig;
 use shm_config::names::Prefix;
@@ -58,10 +58,18 @@ enum Command {
         out: PathBuf,
     },
     /// Quick IPC hop measurement, iceoryx2 vs unix socket, at 640x480, 1080p and 4K RGB.
+    ///
+    /// By default hops go back to back: the transport's own cost. With `--gap-us`
+    /// the sender pauses that long before each hop, so the receiver has gone to
+    /// sleep and the figure includes how fast this machine wakes an idle CPU (at 20
+    /// frames/s the estimator sleeps 50 ms between frames).
     Hop {
         /// Timed hops per transport and size.
         #[arg(long, default_value_t = 2000)]
         count: usize,
+        /// Pause before each hop, microseconds.
+        #[arg(long, default_value_t = 0)]
+        gap_us: u64,
     },
 }
 
@@ -128,7 +136,16 @@ fn real_main() -> Result<()> {
             }
             Ok(())
         }
-        Command::Hop { count } => {
+        Command::Hop { count, gap_us } => {
+            let gap = std::time::Duration::from_micros(gap_us);
+            println!(
+                "receivers: {}; pause before each hop: {gap:?}",
+                if receivers_realtime() {
+                    "SCHED_FIFO"
+                } else {
+                    "normal scheduling (SCHED_FIFO refused)"
+                }
+            );
             println!(
                 "{:<12} {:>12} {:>12} {:>12} {:>12}",
                 "frame", "transport", "median", "p99", "max"
@@ -138,8 +155,8 @@ fn real_main() -> Result<()> {
                     .with_context(|| format!("setting up the iceoryx2 hop for {label}"))?;
                 let mut sock = SocketHop::new(size)?;
                 for (name, h) in [
-                    ("iceoryx2", measure(&mut ice, count / 10 + 1, count)?),
-                    ("uds-copy", measure(&mut sock, count / 10 + 1, count)?),
+                    ("iceoryx2", measure(&mut ice, count / 10 + 1, count, gap)?),
+                    ("uds-copy", measure(&mut sock, count / 10 + 1, count, gap)?),
                 ] {
                     let us = |v: u64| format!("{:.1} us", v as f64 / 1e3);
                     println!(

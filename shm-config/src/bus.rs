@@ -66,6 +66,13 @@ pub fn iceoryx_config(prefix: &Prefix) -> Config {
     cfg
 }
 
+/// The event id of "sent": a sample is waiting (what `Notifier::notify` emits).
+pub const EVENT_SENT: usize = 0;
+/// The event id a notifier emits when it is created: a new publisher is up.
+pub const EVENT_NOTIFIER_CREATED: usize = 1;
+/// The event id a notifier emits when it is dropped: its publisher is leaving.
+pub const EVENT_NOTIFIER_DROPPED: usize = 2;
+
 /// One process's access to the services of its process set.
 pub struct Bus {
     node: Node<Ipc>,
@@ -182,6 +189,12 @@ impl Bus {
     }
 
     /// The Event service called `name` (one of the `*_event` names).
+    ///
+    /// A new notifier announces itself ([`EVENT_NOTIFIER_CREATED`]): every source
+    /// creates its publisher before its notifier, so a listener that wakes on the
+    /// announcement and calls `receive` (or `update_connections`) maps the new
+    /// publisher's data segment then, not when the first frame is already waiting
+    /// (mapping and locking megabytes of frames costs milliseconds).
     pub fn event(&self, name: &str) -> Result<EventService, BusError> {
         let l = &self.limits;
         self.node
@@ -189,6 +202,8 @@ impl Bus {
             .event()
             .max_listeners(l.max_subscribers)
             .max_notifiers(l.max_publishers)
+            .notifier_created_event(EventId::new(EVENT_NOTIFIER_CREATED))
+            .notifier_dropped_event(EventId::new(EVENT_NOTIFIER_DROPPED))
             .open_or_create()
             .map_err(ctx(format!("opening event service `{name}`")))
     }
@@ -196,6 +211,7 @@ impl Bus {
     pub fn notifier(&self, service: &EventService) -> Result<EventNotifier, BusError> {
         service
             .notifier_builder()
+            .default_event_id(EventId::new(EVENT_SENT))
             .create()
             .map_err(ctx("creating a notifier"))
     }

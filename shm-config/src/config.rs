@@ -9,7 +9,6 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::messages::PixelFormat;
 use crate::names::Prefix;
 
 /// The config `groundstation demo` and the tests start from (no paths in it).
@@ -65,6 +64,13 @@ pub struct RealtimeConfig {
     pub priority: u8,
     /// mlockall: no page faults on the frame path.
     pub lock_memory: bool,
+    /// Hold a PM QoS request on /dev/cpu_dma_latency while the process lives: idle
+    /// CPUs must be able to wake within `cpu_wakeup_latency_us`.
+    pub limit_cpu_wakeup: bool,
+    /// The wake-up latency requested, us. 0 keeps idle CPUs polling instead of
+    /// halting: a sleeping estimator then wakes in microseconds, not the 0.1 ms a
+    /// halted (virtual) CPU takes, at the price of idle CPUs that never power down.
+    pub cpu_wakeup_latency_us: u32,
 }
 
 impl Default for RealtimeConfig {
@@ -72,6 +78,8 @@ impl Default for RealtimeConfig {
         Self {
             priority: 10,
             lock_memory: true,
+            limit_cpu_wakeup: true,
+            cpu_wakeup_latency_us: 0,
         }
     }
 }
@@ -121,7 +129,8 @@ pub struct Calibration {
     pub target: Option<PathBuf>,
 }
 
-/// Where frames come from.
+/// Where frames come from. The launcher starts the matching publisher process:
+/// `replay` for `replay` and `mcap`, `synth live` for `synth`, `camera` for `v4l`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
 pub enum SourceConfig {
@@ -140,19 +149,44 @@ pub enum SourceConfig {
         #[serde(default = "yes")]
         publish_truth: bool,
     },
-    /// An MCAP recording.
+    /// An MCAP recording: `foxglove.RawImage` channels are the frames, the
+    /// `/reference` channel (as `record` writes it) the truth.
     Mcap {
         file: PathBuf,
+        /// Fixed rate; absent: the recorded rate (the images' capture stamps).
         #[serde(default)]
         fps: Option<f64>,
         #[serde(default, rename = "loop")]
         looping: bool,
+        #[serde(default)]
+        as_fast_as_possible: bool,
+        /// Publish the recording's `/reference` poses on the reference service.
+        #[serde(default = "yes")]
+        publish_truth: bool,
     },
-    /// The synthetic camera rendering a scenario.
+    /// The synthetic camera rendering a scenario live, at the scenario's rate.
     Synth {
+        /// A scenario file (`*.toml`), or the name of a built-in scenario
+        /// ([`BUILTIN_SCENARIOS`], the files of capture/scenarios/).
         scenario: PathBuf,
-        #[serde(default = "default_fps")]
-        fps: f64,
+        /// Frame rate; absent: the scenario's `rate`.
+        #[serde(default)]
+        fps: Option<f64>,
+        /// Seed of poses, faults and noise; absent: the scenario's.
+        #[serde(default)]
+        seed: Option<u64>,
+        /// Frames to publish (each pass of a loop); absent: the scenario's `frames`.
+        #[serde(default)]
+        frames: Option<u64>,
+        #[serde(default, rename = "loop")]
+        looping: bool,
+        /// Publish each frame's true pose on the reference service.
+        #[serde(default = "yes")]
+        publish_truth: bool,
+        /// Nice of the render threads, 0..=19 (above 0 also SCHED_BATCH): rendering
+        /// takes both cores for ~13 ms a frame and must leave the estimator its CPU.
+        #[serde(default = "default_render_nice")]
+        render_nice: u8,
     },
     /// A V4L2 camera.
     V4l {
@@ -161,9 +195,23 @@ pub enum SourceConfig {
         height: u32,
         #[serde(default = "default_fps")]
         fps: f64,
+        /// What the camera sends ([`CAMERA_PIXEL_FORMATS`]); frames are published as RGB8.
         #[serde(default = "default_pixel_format")]
         pixel_format: String,
     },
+}
+
+/// Scenarios built into the `synth` binary, by name (capture/scenarios/NAME.toml).
+pub const BUILTIN_SCENARIOS: [&str; 5] = ["descent", "hover", "wander", "grid", "faults"];
+
+/// Camera pixel formats of a `v4l` source (case-insensitive): YUYV 4:2:2 and motion JPEG.
+pub const CAMERA_PIXEL_FORMATS: [&str; 4] = ["yuyv", "yuy2", "mjpg", "mjpeg"];
+
+/// The built-in scenario `scenario` names, if it names one: a value without the
+/// `.toml` of a scenario file.
+pub fn builtin_scenario(scenario: &Path) -> Option<&'static str> {
+    let name = scenario.to_str()?;
+    BUILTIN_SCENARIOS.into_iter().find(|b| *b == name)
 }
 
 fn yes() -> bool {
@@ -171,6 +219,12 @@ fn yes() -> bool {
 }
 fn default_fps() -> f64 {
     20.0
+}
+/// Default nice of the synthetic camera's render threads.
+pub const DEFAULT_RENDER_NICE: u8 = 10;
+
+fn default_render_nice() -> u8 {
+    DEFAULT_RENDER_NICE
 }
 fn default_pixel_format() -> String {
     "yuyv".to_string()
@@ -286,7 +340,7 @@ impl SystemConfig {
         Ok(cfg)
     }
 
-    /// The embedded default (replay of `dir`).
+    /// The embedded default: the synthetic camera on the built-in descent.
     pub fn embedded_default() -> Self {
         Self::from_toml_str(EMBEDDED_DEFAULT, "<embedded default>")
             .expect("the embedded default config is valid (tested)")
@@ -317,7 +371,10 @@ impl SystemConfig {
         match &mut self.source {
             SourceConfig::Replay { dir: d, .. } => fix(d),
             SourceConfig::Mcap { file, .. } => fix(file),
-            SourceConfig::Synth { scenario, .. } => fix(scenario),
+            SourceConfig::Synth { scenario, .. } if builtin_scenario(scenario).is_none() => {
+                fix(scenario)
+            }
+            SourceConfig::Synth { .. } => {}
             SourceConfig::V4l { .. } => {}
         }
     }
@@ -363,17 +420,43 @@ impl SystemConfig {
             ));
         }
         let fps_ok = |f: f64| f.is_finite() && f > 0.0 && f <= 10_000.0;
+        let bad_fps = |f: f64| bad("source.fps", format!("must be in (0, 10000], got {f}"));
         match &self.source {
             SourceConfig::Replay { fps: Some(f), .. } | SourceConfig::Mcap { fps: Some(f), .. }
                 if !fps_ok(*f) =>
             {
-                return Err(bad("source.fps", format!("must be in (0, 10000], got {f}")));
+                return Err(bad_fps(*f));
             }
-            SourceConfig::Synth { fps, .. } if !fps_ok(*fps) => {
-                return Err(bad(
-                    "source.fps",
-                    format!("must be in (0, 10000], got {fps}"),
-                ));
+            SourceConfig::Synth {
+                scenario,
+                fps,
+                frames,
+                render_nice,
+                ..
+            } => {
+                if let Some(f) = fps.filter(|f| !fps_ok(*f)) {
+                    return Err(bad_fps(f));
+                }
+                if *render_nice > 19 {
+                    return Err(bad(
+                        "source.render_nice",
+                        format!("must be 0..=19, got {render_nice}"),
+                    ));
+                }
+                if let Some(n) = frames.filter(|n| *n == 0 || *n > 100_000_000) {
+                    return Err(bad("source.frames", format!("must be 1..=1e8, got {n}")));
+                }
+                let is_file = scenario.extension().is_some_and(|e| e == "toml");
+                if !is_file && builtin_scenario(scenario).is_none() {
+                    return Err(bad(
+                        "source.scenario",
+                        format!(
+                            "`{}` is neither a scenario file (*.toml) nor a built-in scenario ({})",
+                            scenario.display(),
+                            BUILTIN_SCENARIOS.join(", ")
+                        ),
+                    ));
+                }
             }
             SourceConfig::V4l {
                 width,
@@ -383,21 +466,31 @@ impl SystemConfig {
                 ..
             } => {
                 if !fps_ok(*fps) {
+                    return Err(bad_fps(*fps));
+                }
+                let format = pixel_format.to_ascii_lowercase();
+                if !CAMERA_PIXEL_FORMATS.contains(&format.as_str()) {
                     return Err(bad(
-                        "source.fps",
-                        format!("must be in (0, 10000], got {fps}"),
+                        "source.pixel_format",
+                        format!(
+                            "`{pixel_format}` is not a camera format (yuyv or mjpg; \
+                             frames are converted to RGB8)"
+                        ),
                     ));
                 }
-                let fmt: PixelFormat = pixel_format
-                    .parse()
-                    .map_err(|e: String| bad("source.pixel_format", e))?;
-                let bytes = (*width as usize) * (*height as usize) * fmt.bytes_per_pixel();
+                if format.starts_with("yuy") && width % 2 != 0 {
+                    return Err(bad(
+                        "source.width",
+                        format!("YUYV needs an even width, got {width}"),
+                    ));
+                }
+                // Published converted to RGB8, whatever the camera sends.
+                let bytes = (*width as usize) * (*height as usize) * 3;
                 if *width == 0 || *height == 0 || bytes > s.max_frame_bytes {
                     return Err(bad(
                         "source.width",
                         format!(
-                            "{width}x{height} {} needs {bytes} bytes, services.max_frame_bytes is {}",
-                            fmt.name(),
+                            "{width}x{height} RGB8 needs {bytes} bytes, services.max_frame_bytes is {}",
                             s.max_frame_bytes
                         ),
                     ));

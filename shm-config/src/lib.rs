@@ -26,3 +26,8 @@ pub use messages::{
     ReferencePose, ReferenceSource,
 };
 pub use names::{Prefix, ServiceNames};
+
+/// Exit code by which a process of the set says its setup failed (bad config,
+/// missing input or device): restarting cannot help, so the launcher does not.
+/// Any other failure exits 1 and is restarted.
+pub const EXIT_SETUP: u8 = 2;

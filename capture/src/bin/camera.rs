@@ -48,13 +48,32 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let opened = match setup(Cli::parse()) {
+        Ok(o) => o,
+        Err(e) => {
+            // A bad config or a missing device: restarting cannot help.
+            eprintln!("camera: {e:#}");
+            return ExitCode::from(shm_config::EXIT_SETUP);
+        }
+    };
+    match stream(opened) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("camera: {e:#}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// What setup hands the frame loop: the settings, the open device and the bus.
+/// (Without the `v4l` feature setup never succeeds, so nothing reads them.)
+#[cfg_attr(not(feature = "v4l"), allow(dead_code))]
+struct Opened {
+    settings: CameraSettings,
+    frames: Option<u64>,
+    duration: Option<std::time::Duration>,
+    device: Device,
+    bus: shm_config::Bus,
 }
 
 /// The settings: the config's v4l source, each flag overriding its value.
@@ -82,12 +101,12 @@ fn settings(cli: &Cli, cfg: &SystemConfig) -> Result<CameraSettings> {
     Ok(s)
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn setup(cli: Cli) -> Result<Opened> {
     let cfg = match &cli.config {
         Some(p) => SystemConfig::load(p)?,
         None => SystemConfig::embedded_default(),
     };
-    let s = settings(&cli, &cfg)?;
+    let settings = settings(&cli, &cfg)?;
     let duration = match cli.duration {
         Some(v) if v.is_finite() && v > 0.0 && v < 1e7 => {
             Some(std::time::Duration::from_secs_f64(v))
@@ -96,34 +115,42 @@ fn run(cli: Cli) -> Result<()> {
         None => None,
     };
     let prefix = cli.prefix.clone().unwrap_or_else(|| cfg.prefix());
-    capture_frames(&s, &cfg, &prefix, cli.frames, duration)
+    let device = open_device(&settings)?;
+    eprintln!(
+        "camera: {} {} {}x{} -> process set `{prefix}`",
+        settings.device.display(),
+        settings.format.name(),
+        settings.width,
+        settings.height,
+    );
+    let bus = shm_config::Bus::new(&prefix, &cfg.services, "camera")?;
+    Ok(Opened {
+        settings,
+        frames: cli.frames,
+        duration,
+        device,
+        bus,
+    })
 }
 
 #[cfg(feature = "v4l")]
-fn capture_frames(
-    s: &CameraSettings,
-    cfg: &SystemConfig,
-    prefix: &Prefix,
-    frames: Option<u64>,
-    duration: Option<std::time::Duration>,
-) -> Result<()> {
-    use capture::camera::device;
-    let cam = device::open(s)?;
-    eprintln!(
-        "camera: {} {} {}x{} at {:.1} fps -> process set `{prefix}`",
-        s.device.display(),
-        s.format.name(),
-        s.width,
-        s.height,
-        cam.fps
-    );
-    let bus = shm_config::Bus::new(prefix, &cfg.services, "camera")?;
-    let stats = device::run(&cam, s, &bus, frames, duration, |st| {
-        eprintln!(
-            "camera: {} frames, {} corrupt, {} dropped by the driver",
-            st.published, st.corrupt, st.driver_dropped
-        )
-    })?;
+type Device = capture::camera::device::OpenCamera;
+
+#[cfg(feature = "v4l")]
+fn open_device(s: &CameraSettings) -> Result<Device> {
+    Ok(capture::camera::device::open(s)?)
+}
+
+#[cfg(feature = "v4l")]
+fn stream(o: Opened) -> Result<()> {
+    eprintln!("camera: streaming at {:.1} fps", o.device.fps);
+    let stats =
+        capture::camera::device::run(&o.device, &o.settings, &o.bus, o.frames, o.duration, |st| {
+            eprintln!(
+                "camera: {} frames, {} corrupt, {} dropped by the driver",
+                st.published, st.corrupt, st.driver_dropped
+            )
+        })?;
     println!(
         "camera: published {} frames ({} corrupt), driver dropped {}",
         stats.published, stats.corrupt, stats.driver_dropped
@@ -131,17 +158,20 @@ fn capture_frames(
     Ok(())
 }
 
+/// Without the `v4l` feature there is no device to open.
 #[cfg(not(feature = "v4l"))]
-fn capture_frames(
-    s: &CameraSettings,
-    _cfg: &SystemConfig,
-    _prefix: &Prefix,
-    _frames: Option<u64>,
-    _duration: Option<std::time::Duration>,
-) -> Result<()> {
+type Device = std::convert::Infallible;
+
+#[cfg(not(feature = "v4l"))]
+fn open_device(s: &CameraSettings) -> Result<Device> {
     anyhow::bail!(
         "this build has no V4L2 support, so {} cannot be opened: rebuild with \
          `cargo build -p capture --features v4l` (needs libclang-dev)",
         s.device.display()
     )
+}
+
+#[cfg(not(feature = "v4l"))]
+fn stream(o: Opened) -> Result<()> {
+    match o.device {}
 }

@@ -1,26 +1,40 @@
-//! `replay`: publishes a recorded frame set on the ground station's frame service.
+//! `replay`: publishes a recording (PNG directory or MCAP file) on the ground
+//! station's frame service.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context;
-use capture::replay::{Recording, Replay, ReplayOptions};
+use capture::replay::{Recorded, Replay, ReplayInput, ReplayOptions};
 use clap::Parser;
 use shm_config::{Bus, Prefix, SourceConfig, SystemConfig};
 
-/// Replay recorded frames (DIR/frames/*.png + optional DIR/truth.csv) over shared
-/// memory, zero-copy, at the recorded rate, a fixed rate, or as fast as the
-/// estimator takes them; truth poses go out on the reference service.
+/// Replay recorded frames over shared memory, zero-copy, at the recorded rate, a
+/// fixed rate, or as fast as the estimator takes them; truth poses go out on the
+/// reference service. A recording is a directory (DIR/frames/*.png + optional
+/// DIR/truth.csv, as `synth record --out` writes) or an MCAP file
+/// (foxglove.RawImage frames + /reference truth, as `record` and
+/// `synth record --mcap` write).
 #[derive(Parser)]
-#[command(name = "replay", version, about)]
+#[command(
+    name = "replay",
+    version,
+    after_help = "Examples:\n  \
+        replay --dir ../shared/samples/flight --prefix gs\n  \
+        replay --mcap run.mcap --loop\n  \
+        replay --config config/groundstation.toml   # [source] kind = \"replay\" or \"mcap\""
+)]
 struct Args {
-    /// System config; its [source] (kind = "replay") and [services] are used.
+    /// System config; its [source] (kind = "replay" or "mcap") and [services] are used.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Recording directory (overrides the config's source.dir).
-    #[arg(long)]
+    /// Recording directory (overrides the config's source).
+    #[arg(long, conflicts_with = "mcap")]
     dir: Option<PathBuf>,
+    /// MCAP recording (overrides the config's source).
+    #[arg(long)]
+    mcap: Option<PathBuf>,
     /// Process-set prefix (overrides the config's).
     #[arg(long)]
     prefix: Option<Prefix>,
@@ -33,7 +47,7 @@ struct Args {
     /// Decode all frames first, then publish each as soon as the previous one's pose arrived.
     #[arg(long)]
     as_fast_as_possible: bool,
-    /// Do not publish truth.csv poses on the reference service.
+    /// Do not publish the truth (truth.csv, the MCAP /reference) on the reference service.
     #[arg(long)]
     no_truth: bool,
     /// Stop after this many frames.
@@ -42,20 +56,17 @@ struct Args {
     /// Wait for an estimator to be up before the first frame (up to --wait-timeout-s).
     #[arg(long)]
     wait_for_estimator: bool,
+    /// Seconds --wait-for-estimator waits at most; then it starts anyway.
     #[arg(long, default_value_t = 10.0)]
     wait_timeout_s: f64,
 }
-
-/// Exit code of a setup error (bad config, missing recording): restarting cannot help,
-/// so the launcher does not.
-const EXIT_SETUP: u8 = 2;
 
 fn main() -> ExitCode {
     let replay = match setup(Args::parse()) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("replay: {e:#}");
-            return ExitCode::from(EXIT_SETUP);
+            return ExitCode::from(shm_config::EXIT_SETUP);
         }
     };
     match run(replay) {
@@ -67,15 +78,30 @@ fn main() -> ExitCode {
     }
 }
 
-fn setup(args: Args) -> anyhow::Result<(ReplayOptions, Bus)> {
+/// Options, bus and the loaded recording.
+type Setup = (ReplayOptions, Bus, Recorded);
+
+fn setup(args: Args) -> anyhow::Result<Setup> {
     let cfg = match &args.config {
         Some(path) => SystemConfig::load(path)?,
         None => SystemConfig::embedded_default(),
     };
+    let from_flags = match (args.dir, args.mcap) {
+        (Some(d), _) => Some(ReplayInput::Dir(d)),
+        (None, Some(f)) => Some(ReplayInput::Mcap(f)),
+        (None, None) => None,
+    };
     let mut opts = match (&cfg.source, &args.config) {
         (
             SourceConfig::Replay {
-                dir,
+                dir: path,
+                fps,
+                looping,
+                as_fast_as_possible,
+                publish_truth,
+            }
+            | SourceConfig::Mcap {
+                file: path,
                 fps,
                 looping,
                 as_fast_as_possible,
@@ -83,25 +109,28 @@ fn setup(args: Args) -> anyhow::Result<(ReplayOptions, Bus)> {
             },
             Some(_),
         ) => {
-            let mut o = ReplayOptions::new(dir.clone());
+            let input = match &cfg.source {
+                SourceConfig::Mcap { .. } => ReplayInput::Mcap(path.clone()),
+                _ => ReplayInput::Dir(path.clone()),
+            };
+            let mut o = ReplayOptions::of(from_flags.clone().unwrap_or(input));
             o.fps = *fps;
             o.looping = *looping;
             o.as_fast_as_possible = *as_fast_as_possible;
             o.publish_truth = *publish_truth;
             o
         }
-        (other, Some(path)) if args.dir.is_none() => anyhow::bail!(
-            "{}: source.kind is not \"replay\" ({other:?}); pass --dir",
-            path.display()
-        ),
-        _ => ReplayOptions::new(PathBuf::new()),
+        _ => match from_flags {
+            Some(input) => ReplayOptions::of(input),
+            None => match &args.config {
+                Some(path) => anyhow::bail!(
+                    "{}: source.kind is not \"replay\" or \"mcap\"; pass --dir or --mcap",
+                    path.display()
+                ),
+                None => anyhow::bail!("no recording: pass --dir DIR, --mcap FILE or --config FILE"),
+            },
+        },
     };
-    if let Some(dir) = args.dir {
-        opts.dir = dir;
-    }
-    if opts.dir.as_os_str().is_empty() {
-        anyhow::bail!("no recording: pass --dir DIR or --config FILE");
-    }
     if let Some(f) = args.fps {
         if !(f.is_finite() && f > 0.0) {
             anyhow::bail!("--fps must be > 0, got {f}");
@@ -115,20 +144,31 @@ fn setup(args: Args) -> anyhow::Result<(ReplayOptions, Bus)> {
     opts.wait_for_estimator = args.wait_for_estimator;
     opts.wait_timeout = Duration::from_secs_f64(args.wait_timeout_s.clamp(0.0, 3600.0));
     let prefix = args.prefix.unwrap_or_else(|| cfg.prefix());
-    let bus = Bus::new(&prefix, &cfg.services, "replay").context("opening the bus")?;
     // Fail here, as a setup error, on an unreadable recording.
-    Recording::load(&opts.dir)?;
+    let rec = Recorded::load(&opts.input)?;
+    eprintln!(
+        "replay: {}: {} frames{}{}",
+        opts.input,
+        rec.len(),
+        if rec.has_truth() { " with truth" } else { "" },
+        match rec.skipped() {
+            0 => String::new(),
+            n => format!(", {n} malformed messages skipped"),
+        }
+    );
+    let bus = Bus::new(&prefix, &cfg.services, "replay").context("opening the bus")?;
     shm_config::sched::apply(&cfg.realtime, "replay");
-    Ok((opts, bus))
+    Ok((opts, bus, rec))
 }
 
-fn run((opts, bus): (ReplayOptions, Bus)) -> anyhow::Result<()> {
-    let stats = Replay::open(&opts, &bus)?.run()?;
+fn run((opts, bus, rec): Setup) -> anyhow::Result<()> {
+    let stats = Replay::with_recording(&opts, &bus, rec)?.run()?;
     let span_s = (stats.last_ns.saturating_sub(stats.first_ns)) as f64 * 1e-9;
     eprintln!(
-        "replay: {} frames ({} corrupt, {} late, {} without pose) in {:.3} s{}",
+        "replay: {} frames ({} corrupt, {} skipped, {} late, {} without pose) in {:.3} s{}",
         stats.published,
         stats.corrupt,
+        stats.skipped,
         stats.late,
         stats.pose_timeouts,
         span_s,

@@ -1,8 +1,10 @@
-//! `synth`: the synthetic camera on the command line (recordings and single frames).
+//! `synth`: the synthetic camera on the command line (live on the frame service,
+//! recordings, single frames).
 
 use anyhow::{Context, Result};
+use capture::live::cli::{report, LiveArgs};
 use capture::render::{FrameKind, RenderSettings, Renderer};
-use capture::scenario::Scenario;
+use capture::shipped::load_scenario;
 use capture::synth::{self, FrameInfo, SynthSource};
 use clap::{Parser, Subcommand};
 use estimator::{Camera, Target};
@@ -15,7 +17,9 @@ use std::process::ExitCode;
     name = "synth",
     version,
     about = "Render what the landing camera sees of the moire target, with known truth.",
-    after_help = "Examples:\n  \
+    after_help = "Scenarios are files or built-ins: descent, hover, wander, grid, faults.\n\
+        Examples:\n  \
+        synth live descent --prefix gs\n  \
         synth record capture/scenarios/hover.toml --out /tmp/hover\n  \
         synth record capture/scenarios/faults.toml --out /tmp/faults --frames 100\n  \
         synth record capture/scenarios/descent.toml --mcap /tmp/descent.mcap\n  \
@@ -30,9 +34,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Publish a scenario live on the frame service of a process set (the set's camera).
+    Live(LiveArgs),
     /// Record a scenario: DIR/frames/NNNNNN.png and DIR/truth.csv (the samples' format).
     Record {
-        /// Scenario file (TOML; see capture/scenarios/).
+        /// Scenario file (TOML; see capture/scenarios/) or built-in name.
         scenario: PathBuf,
         /// Output directory (created if missing): frames/NNNNNN.png and truth.csv.
         #[arg(long, required_unless_present = "mcap")]
@@ -87,7 +93,7 @@ fn record(
     seed: Option<u64>,
 ) -> Result<()> {
     let mut s =
-        Scenario::load(&scenario).with_context(|| format!("scenario {}", scenario.display()))?;
+        load_scenario(&scenario).with_context(|| format!("scenario {}", scenario.display()))?;
     if let Some(seed) = seed {
         s = s.with_seed(seed)?;
     }
@@ -109,18 +115,12 @@ fn record(
         |_: &FrameInfo| bar.inc(1),
     )?;
     bar.finish();
-    let kinds: Vec<String> = FrameKind::ALL
-        .iter()
-        .zip(summary.kinds)
-        .filter(|(_, c)| *c > 0)
-        .map(|(k, c)| format!("{k} {c}"))
-        .collect();
     let places: Vec<String> = out
         .iter()
         .chain(&mcap)
         .map(|p| p.display().to_string())
         .collect();
-    let (n, places, kinds) = (summary.frames, places.join(" and "), kinds.join(", "));
+    let (n, places, kinds) = (summary.frames, places.join(" and "), summary.kinds_text());
     println!("wrote {n} frames to {places} ({kinds})");
     Ok(())
 }
@@ -150,28 +150,34 @@ fn render(a: RenderArgs) -> Result<()> {
 }
 
 fn check(path: PathBuf) -> Result<()> {
-    let s = Scenario::load(&path)?;
-    println!(
-        "{}: {} frames at {} frames/s ({:.2} s), seed {}, camera {}x{}, target {}",
-        s.name,
-        s.frames,
-        s.rate,
-        s.frames as f64 / s.rate,
-        s.seed,
-        s.camera.width(),
-        s.camera.height(),
-        s.target.name
-    );
-    for (k, c) in FrameKind::ALL.iter().zip(s.kind_counts()) {
-        println!("  {k:8} {c}");
-    }
-    let (lo, hi) = s.height_range();
-    println!("  height {lo:.3} .. {hi:.3} m");
+    print!("{}", synth::describe(&load_scenario(&path)?));
     Ok(())
 }
 
+/// `synth live`: setup errors exit with 2, so the launcher does not restart it.
+fn live(args: LiveArgs) -> ExitCode {
+    match args.setup() {
+        Ok(setup) => finish(setup.run().map(|stats| eprintln!("{}", report(&stats)))),
+        Err(e) => {
+            eprintln!("synth: {e:#}");
+            ExitCode::from(shm_config::EXIT_SETUP)
+        }
+    }
+}
+
+fn finish(result: Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("synth: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
 fn main() -> ExitCode {
-    let result = match Cli::parse().command {
+    finish(match Cli::parse().command {
+        Command::Live(args) => return live(args),
         Command::Record {
             scenario,
             out,
@@ -181,12 +187,5 @@ fn main() -> ExitCode {
         } => record(scenario, out, mcap, frames, seed),
         Command::Render(a) => render(a),
         Command::Check { scenario } => check(scenario),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("synth: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    })
 }

@@ -36,11 +36,12 @@ impl Default for FloorTexture {
                     .map(move |k| hash01((k % LATTICE) as i32, (k / LATTICE) as i32, salt))
             })
             .collect();
-        // Light tiles about 92/86/79 and dark ones about 70/65/60 in 8-bit output at
-        // full shade, as on the reference renders (warm grey).
+        // Light tiles about 97/91/84 and dark ones about 74/69/64 in 8-bit output at
+        // full shade (warm grey): over a whole view the floor then averages
+        // 74/69/64, as on the reference renders.
         FloorTexture {
-            light: [0.112, 0.096, 0.081],
-            dark: [0.062, 0.054, 0.046],
+            light: [0.1265, 0.1085, 0.0915],
+            dark: [0.070, 0.061, 0.052],
             lattice,
         }
     }

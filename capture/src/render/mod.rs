@@ -41,10 +41,17 @@ pub struct RenderSettings {
     /// Samples per pixel side (1 ..= 8); 4 gives the 16 samples a pixel that make the
     /// fine rulings alias and average as on a real sensor.
     pub supersampling: usize,
-    /// Lens blur, Gaussian standard deviation in pixels (0 ..= 5).
+    /// Lens blur, Gaussian standard deviation in pixels (0 ..= 5), applied to pixel
+    /// values after the sample average (see [`post`] for why after).
     pub blur_sigma: f64,
-    /// Sensor noise, standard deviation in 8-bit output levels (0 ..= 50).
+    /// Sensor noise, standard deviation in 8-bit output levels (0 ..= 50), the same at
+    /// every level.
     pub noise_sigma: f64,
+    /// Correlation of the noise between the three channels of a pixel (0 ..= 1): a
+    /// demosaicing sensor builds each pixel's colours from shared photosites, so their
+    /// noise is partly common. It raises the noise of R + G + B (what the fringe stage
+    /// reads) by sqrt(1 + 2 rho) over independent channels.
+    pub noise_correlation: f64,
     /// Display gamma of the output (1 ..= 3).
     pub gamma: f64,
     pub look: Appearance,
@@ -54,8 +61,13 @@ impl Default for RenderSettings {
     fn default() -> Self {
         RenderSettings {
             supersampling: 4,
-            blur_sigma: 0.5,
-            noise_sigma: 2.85,
+            // Both measured on the reference renders by the fidelity checks of
+            // tests/render_agreement.rs: 0.548 px from the rulings' fundamentals at
+            // 0.15 to 1.6 cycles/px, 2.92 levels from flat enclosure and ink.
+            blur_sigma: 0.55,
+            noise_sigma: 2.92,
+            // The references' channel noise correlates 0.26 (0.25 to 0.30 per frame).
+            noise_correlation: 0.26,
             gamma: 2.2,
             look: Appearance::default(),
         }
@@ -93,6 +105,9 @@ impl RenderSettings {
         }
         if !(self.noise_sigma.is_finite() && (0.0..=50.0).contains(&self.noise_sigma)) {
             return bad("noise_sigma", "must be 0 to 50 levels");
+        }
+        if !(self.noise_correlation.is_finite() && (0.0..=1.0).contains(&self.noise_correlation)) {
+            return bad("noise_correlation", "must be 0 to 1");
         }
         if !(self.gamma.is_finite() && (1.0..=3.0).contains(&self.gamma)) {
             return bad("gamma", "must be 1 to 3");
@@ -258,14 +273,18 @@ impl Renderer {
             .enumerate()
             .for_each(|(v, dst)| post::blur_column_row(blurred, w * 3, h, v, kernel, dst));
         let (linear, lut) = (&self.linear, &self.lut);
-        let sigma = self.settings.noise_sigma as f32;
+        let noise = post::PixelNoise::new(
+            self.settings.noise_sigma as f32,
+            self.settings.noise_correlation as f32,
+        );
         out.par_chunks_mut(w * 3).enumerate().for_each(|(v, row)| {
-            let mut noise = RowNoise::new(seed, v, sigma);
+            let mut draws = RowNoise::new(seed, v, 1.0);
             post::finish_row(
                 &linear[v * w * 3..(v + 1) * w * 3],
                 gain,
                 lut,
-                &mut noise,
+                noise,
+                &mut draws,
                 row,
             );
             if let Fault::Snow { density, sigma } = fault {

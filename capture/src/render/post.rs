@@ -1,11 +1,25 @@
 //! The sensor after the optics: lens blur, gamma, noise, 8-bit quantisation.
 //!
 //! Blur is a separable Gaussian on linear light (a lens spreads light, not code
-//! values). Gamma is a lookup table (2.2 by default, as measured on the reference
+//! values), sampled at whole pixels and applied to the pixel values, after the
+//! sample average. Where it acts matters for the fine rulings, which image at 0.7 to
+//! 1.6 cycles/px: a blur before sampling would erase them, one on pixel values only
+//! sees their aliases. The reference renders show the second: the contrast a ruling
+//! keeps repeats with period 1 cycle/px (a 0.86 cycles/px ruling keeps what a 0.14
+//! one does), and the ratio of theirs to ours over 0.15 to 1.6 cycles/px fits a 4 x 4
+//! sample average followed by a pixel-rate Gaussian of 0.548 px to 1 % rms (a 3 x 3,
+//! 8 x 8 or exact box average fits 3 to 6 times worse). A sensor whose demosaicing
+//! filter acts on pixel values behaves the same way. `tests/render_agreement.rs`
+//! re-measures this on every run.
+//!
+//! Gamma is a lookup table (2.2 by default, as measured on the reference
 //! renders: the back-light's 1 : 0.95 : 0.85 shows as 236 : 231 : 220). Noise is
-//! added in output levels (the references show the same spread, about 2.9 levels, on
-//! dark ink, grey enclosure and saturated red), Gaussian, from a table of normal
-//! draws indexed by a fast generator (a quarter of a `u64` per value).
+//! added in output levels (the references show the same spread, 2.92 levels, on
+//! dark ink and grey enclosure, and clip at 255 in the saturated red), Gaussian, partly
+//! shared by a pixel's three channels (correlation 0.26 on the references, as a
+//! demosaicing sensor gives; independent channels would make R + G + B, what the
+//! fringe stage reads, 20 % less noisy than theirs), from a table of normal draws
+//! indexed by a fast generator (a quarter of a `u64` per value).
 
 use rand::rngs::SmallRng;
 use rand::{Rng, RngCore, SeedableRng};
@@ -167,17 +181,39 @@ pub fn blur_column_row(
     }
 }
 
-/// Colour gains (a tint fault), gamma, noise and rounding for one output row.
+/// How a pixel's noise splits into a part its three channels share and a part each
+/// has alone, for a total spread `sigma` and a channel correlation `rho`:
+/// shared^2 = rho sigma^2, own^2 = (1 - rho) sigma^2.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PixelNoise {
+    pub shared: f32,
+    pub own: f32,
+}
+
+impl PixelNoise {
+    pub fn new(sigma: f32, rho: f32) -> PixelNoise {
+        let rho = rho.clamp(0.0, 1.0);
+        PixelNoise {
+            shared: sigma * rho.sqrt(),
+            own: sigma * (1.0 - rho).sqrt(),
+        }
+    }
+}
+
+/// Colour gains (a tint fault), gamma, noise and rounding for one output row;
+/// `draws` gives unit normal values.
 pub fn finish_row(
     lin: &[f32],
     gain: [f32; 3],
     lut: &GammaLut,
-    noise: &mut RowNoise,
+    noise: PixelNoise,
+    draws: &mut RowNoise,
     out: &mut [u8],
 ) {
     for (px, o) in lin.chunks_exact(3).zip(out.chunks_exact_mut(3)) {
+        let common = noise.shared * draws.gaussian();
         for c in 0..3 {
-            let v = lut.level(px[c] * gain[c]) + noise.gaussian();
+            let v = lut.level(px[c] * gain[c]) + common + noise.own * draws.gaussian();
             // Round half up and clip; `as` saturates, NaN gives 0.
             o[c] = (v + 0.5).clamp(0.0, 255.0) as u8;
         }
@@ -206,6 +242,27 @@ mod tests {
             assert!((lut.level(lin) as f64 - want).abs() < 0.2, "{lin}");
         }
         assert_eq!(lut.level(f32::NAN), 0.0);
+    }
+
+    #[test]
+    fn channel_noise_has_the_requested_spread_and_correlation() {
+        let noise = PixelNoise::new(3.0, 0.26);
+        let lut = GammaLut::new(1.0);
+        let lin = vec![0.5f32; 3 * 20000];
+        let mut out = vec![0u8; lin.len()];
+        let mut draws = RowNoise::new(11, 0, 1.0);
+        finish_row(&lin, [1.0; 3], &lut, noise, &mut draws, &mut out);
+        let v: Vec<[f64; 3]> = out
+            .chunks_exact(3)
+            .map(|p| [0, 1, 2].map(|c| p[c] as f64 - 127.5))
+            .collect();
+        let m = |a: usize, b: usize| v.iter().map(|p| p[a] * p[b]).sum::<f64>() / v.len() as f64;
+        for c in 0..3 {
+            // 3^2 plus the rounding's 1/12.
+            assert!((m(c, c).sqrt() - 3.014).abs() < 0.08, "{}", m(c, c).sqrt());
+        }
+        let rho = m(0, 1) / (m(0, 0) * m(1, 1)).sqrt();
+        assert!((rho - 0.26).abs() < 0.03, "{rho}");
     }
 
     #[test]

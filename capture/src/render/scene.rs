@@ -13,16 +13,26 @@ use estimator::Target;
 /// Linear-light colours and the lights' look.
 #[derive(Debug, Clone, Copy)]
 pub struct Appearance {
-    /// The opaque enclosure top (8-bit output about 85/85/89: dark blue-grey).
+    /// The opaque enclosure top (8-bit output 85.3/85.3/89.1: dark blue-grey).
     pub body: [f32; 3],
     /// The rulings' opaque ink seen from above (about 30/30/28).
     pub ink: [f32; 3],
     /// Back-light brightness through two open rulings, times the file's backlight_rgb
-    /// (about 236 in red through fully open rulings).
+    /// (about 234 in red through fully open rulings: the strips' mean and fringe
+    /// amplitude, in linear light, as on the reference renders).
     pub backlight_gain: f32,
-    /// The lights' emitted colour (saturated red: 255/72/62).
+    /// A light's disc: over-exposed red (the sensor clips it to 255; green and blue
+    /// show as 72/63), twice the sensor's white, which keeps the blurred rim as bright
+    /// as on the reference renders a tenth of a radius beyond the disc (within a level
+    /// at 1.1 to 1.2 radii; 1.74 or 2.1 misses by 3 levels).
     pub light: [f32; 3],
-    /// Glow: coverage falls as exp(-(r - R) / (decay R)) outside the disc of radius R ...
+    /// The halo's colour at full coverage (at the disc's rim): dimmer than the disc
+    /// (0.57 of its red) and a deeper red. The reference halos hide the enclosure's
+    /// green and blue in the fixed ratio this colour gives (-0.045 and -0.062 per unit
+    /// of red gained, at every radius from 1.2 to 2.5 radii), and their mean radial
+    /// profile matches ours within 1.2 levels on both sample sets.
+    pub glow: [f32; 3],
+    /// Halo: coverage falls as exp(-(r - R) / (decay R)) outside the disc of radius R ...
     pub glow_decay: f32,
     /// ... and is gone at `glow_extent` R.
     pub glow_extent: f32,
@@ -33,11 +43,12 @@ pub struct Appearance {
 impl Default for Appearance {
     fn default() -> Self {
         Appearance {
-            body: [0.0905, 0.0894, 0.0991],
+            body: [0.0899, 0.0899, 0.0989],
             ink: [0.0093, 0.0089, 0.0079],
-            backlight_gain: 0.838,
-            light: [1.0, 0.062, 0.044],
-            glow_decay: 0.36,
+            backlight_gain: 0.827,
+            light: [1.95, 0.0627, 0.0462],
+            glow: [1.105, 0.0442, 0.036],
+            glow_decay: 0.345,
             glow_extent: 2.65,
             sky: [0.0, 0.0, 0.0],
         }
@@ -55,21 +66,21 @@ struct Glow {
 }
 
 impl Glow {
-    /// Colour `c` at `p` with this light's disc and glow blended over it.
+    /// Colour `c` at `p` with this light's disc and halo over it.
     #[inline]
-    fn over(&self, c: [f32; 3], p: [f32; 2], e: &[f32; 3]) -> [f32; 3] {
+    fn over(&self, c: [f32; 3], p: [f32; 2], look: &Appearance) -> [f32; 3] {
         let (dx, dy) = (p[0] - self.centre[0], p[1] - self.centre[1]);
         let r2 = dx * dx + dy * dy;
         if r2 >= self.reach * self.reach {
             return c;
         }
-        let w = if r2 <= self.radius * self.radius {
-            1.0
-        } else {
-            let r = r2.sqrt();
-            let taper = ((self.reach - r) * self.taper).min(1.0);
-            (-(r - self.radius) * self.inv_decay).exp() * taper
-        };
+        if r2 <= self.radius * self.radius {
+            return look.light;
+        }
+        let r = r2.sqrt();
+        let taper = ((self.reach - r) * self.taper).min(1.0);
+        let w = (-(r - self.radius) * self.inv_decay).exp() * taper;
+        let e = &look.glow;
         [0, 1, 2].map(|k| c[k] + (e[k] - c[k]) * w)
     }
 }
@@ -203,7 +214,7 @@ impl Scene {
             }
         }
         for l in &self.glows {
-            c = l.over(c, p, &self.look.light);
+            c = l.over(c, p, &self.look);
         }
         c
     }
@@ -211,7 +222,7 @@ impl Scene {
     /// Enclosure with one light's glow over it (a footprint near light `i` only).
     #[inline]
     pub fn glow_sample(&self, i: usize, p: [f32; 2]) -> [f32; 3] {
-        self.glows[i].over(self.look.body, p, &self.look.light)
+        self.glows[i].over(self.look.body, p, &self.look)
     }
 
     /// Through the top ruling, the stack and the bottom ruling to the back-light.

@@ -1,5 +1,8 @@
 //! The frame source's side of the bus: frames (zero-copy), their event, and the
-//! reference poses that go with them.
+//! reference poses that go with them. Shared by every publisher of recorded or
+//! rendered frames (replay, `synth live`), so they stamp and publish alike.
+
+use std::time::Duration;
 
 use anyhow::Context;
 use estimator::Pose;
@@ -7,6 +10,12 @@ use iceoryx2::prelude::*;
 use shm_config::bus::{Bus, EventNotifier, FramePublisher, FrameService, MessagePublisher};
 use shm_config::messages::{FRAME_FLAG_CORRUPT, FRAME_FLAG_LOOPED};
 use shm_config::{clock, FrameHeader, PixelFormat, ReferencePose, ReferenceSource};
+
+/// How long a source that finished keeps its ports open. A sample still queued for
+/// a subscriber lives in this process's shared memory, which goes when the process
+/// exits; a subscriber that reads on a tick (the launcher drains references every
+/// 20 ms, a monitor every report) must get the last frame and reference first.
+pub const END_LINGER: Duration = Duration::from_millis(300);
 
 /// Where a frame came from in its recording.
 #[derive(Debug, Clone, Copy)]
@@ -25,6 +34,8 @@ pub struct FrameOutlet {
     reference_notifier: EventNotifier,
     sequence: u64,
     reference_sequence: u64,
+    /// Names the publishing process in messages.
+    who: &'static str,
 }
 
 /// What happened to one frame.
@@ -37,7 +48,9 @@ pub enum Sent {
 }
 
 impl FrameOutlet {
-    pub fn open(bus: &Bus) -> anyhow::Result<Self> {
+    /// Opens the frame, frame-event, reference and reference-event ports; `who`
+    /// names the process in messages.
+    pub fn open(bus: &Bus, who: &'static str) -> anyhow::Result<Self> {
         let service = bus.frames()?;
         let publisher = bus.frame_publisher(&service)?;
         let notifier = bus.notifier(&bus.event(&bus.names().frames_event)?)?;
@@ -55,12 +68,47 @@ impl FrameOutlet {
             reference_notifier,
             sequence: 0,
             reference_sequence: 0,
+            who,
         })
     }
 
     /// Subscribers currently connected to the frame service.
     pub fn subscribers(&self) -> usize {
         self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Waits, up to `timeout`, for an estimator: a pose publisher (it subscribes to
+    /// frames before it publishes poses) and a frame subscriber. Then the first frame
+    /// is not lost to a process still starting. Returns `false` when it gave up (it
+    /// then starts anyway) or a termination signal came.
+    pub fn wait_for_estimator(&self, bus: &Bus, timeout: Duration) -> anyhow::Result<bool> {
+        let poses = bus.poses()?;
+        let until = clock::monotonic_ns() + timeout.as_nanos() as u64;
+        while poses.dynamic_config().number_of_publishers() == 0 || self.subscribers() == 0 {
+            if clock::monotonic_ns() > until {
+                eprintln!(
+                    "{}: no estimator after {timeout:?}; starting anyway",
+                    self.who
+                );
+                return Ok(false);
+            }
+            // Start-up only: a short sleep, not part of the frame path.
+            if bus.node().wait(Duration::from_millis(5)).is_err() {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// Connects to the subscribers there are now (maps their queues), so the first
+    /// frame does not pay for it between its capture stamp and its send.
+    pub fn connect(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let frames = self.publisher.update_connections();
+        let refs = self.references.update_connections();
+        if let Err(e) = frames.and(refs) {
+            eprintln!("{}: connecting to the subscribers: {e:?}", self.who);
+        }
     }
 
     /// Loans `len` bytes, lets `fill` write the RGB8 pixels (`width` x `height`),
@@ -90,7 +138,10 @@ impl FrameOutlet {
         let corrupt = match filled {
             Ok(()) => false,
             Err(e) => {
-                eprintln!("replay: frame {} skipped: {e}", meta.source_index);
+                eprintln!(
+                    "{}: frame {} published empty, flagged corrupt: {e}",
+                    self.who, meta.source_index
+                );
                 flags |= FRAME_FLAG_CORRUPT;
                 true
             }
@@ -165,6 +216,12 @@ impl FrameOutlet {
             .context("reference service")?;
         let _ = self.reference_notifier.notify();
         Ok(())
+    }
+
+    /// Keeps the ports open for [`END_LINGER`] after the last frame (a termination
+    /// signal ends it early).
+    pub fn linger(&self, bus: &Bus) {
+        let _ = bus.node().wait(END_LINGER);
     }
 
     /// Frames handed out so far (corrupt ones included).

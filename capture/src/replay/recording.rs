@@ -79,14 +79,20 @@ impl Recording {
 
     /// Time from the first frame to one period after the last: one pass of a loop.
     pub fn duration_ns(&self) -> u64 {
-        let first = self.frames.first().map_or(0, |f| f.t_ns);
-        let last = self.frames.last().map_or(0, |f| f.t_ns);
-        let n = self.frames.len() as u64;
-        let period = if n > 1 {
-            (last - first) / (n - 1)
-        } else {
-            DEFAULT_PERIOD_NS
-        };
-        last - first + period
+        pass_duration_ns(self.frames.iter().map(|f| f.t_ns))
     }
+}
+
+/// One pass of a loop over frames stamped `times` (in order): first to last plus
+/// one mean period (the default period for a single frame; never 0).
+pub(crate) fn pass_duration_ns(mut times: impl ExactSizeIterator<Item = u64>) -> u64 {
+    let n = times.len() as u64;
+    let first = times.next().unwrap_or(0);
+    let last = times.last().unwrap_or(first).max(first);
+    let period = if n > 1 {
+        (last - first) / (n - 1)
+    } else {
+        DEFAULT_PERIOD_NS
+    };
+    last - first + period.max(1)
 }

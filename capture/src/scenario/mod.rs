@@ -11,7 +11,7 @@
 //! # target = "t.toml"    # optional (default: the thesis target)
 //!
 //! [render]               # optional; the defaults match the reference renders
-//! supersampling = 4
+//! supersampling = 4      # also blur_sigma, noise_sigma, noise_correlation, gamma
 //!
 //! [motion]
 //! kind = "hover"         # hover | wander | descent | grid
@@ -86,6 +86,7 @@ struct RenderTable {
     supersampling: Option<usize>,
     blur_sigma: Option<f64>,
     noise_sigma: Option<f64>,
+    noise_correlation: Option<f64>,
     gamma: Option<f64>,
 }
 
@@ -146,6 +147,7 @@ impl Scenario {
             supersampling: f.render.supersampling.unwrap_or(d.supersampling),
             blur_sigma: f.render.blur_sigma.unwrap_or(d.blur_sigma),
             noise_sigma: f.render.noise_sigma.unwrap_or(d.noise_sigma),
+            noise_correlation: f.render.noise_correlation.unwrap_or(d.noise_correlation),
             gamma: f.render.gamma.unwrap_or(d.gamma),
             look: d.look,
         };

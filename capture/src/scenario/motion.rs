@@ -9,7 +9,9 @@ use estimator::{Camera, Pose, Target};
 use nalgebra::{Point2, Vector3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use serde::de::IgnoredAny;
 use serde::Deserialize;
+use std::collections::BTreeMap;
 use std::f64::consts::TAU;
 
 /// The `[motion]` table: `kind` picks the trajectory.
@@ -24,15 +26,13 @@ pub enum MotionSpec {
 
 const CENTRE: [f64; 3] = [0.1075, 0.1397, 0.6];
 
-/// Hold a point with a little sway in position and attitude.
+/// The sway a hover and a descent carry on top of their path: position, tilt and yaw
+/// wiggles. One set of keys for both, flattened into their tables.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Hover {
-    #[serde(default = "centre")]
-    pub centre: [f64; 3],
-    /// Sway amplitude per axis, m.
-    #[serde(default = "sway")]
-    pub sway: [f64; 3],
+pub struct Sway {
+    /// Amplitude per axis, m (the `sway` key).
+    #[serde(rename = "sway", default = "sway")]
+    pub amplitude: [f64; 3],
     /// Roll and pitch amplitude, rad.
     #[serde(default = "tilt")]
     pub tilt: f64,
@@ -44,6 +44,19 @@ pub struct Hover {
     /// Typical sway period, s.
     #[serde(default = "period")]
     pub period: f64,
+    /// Keys of the table that no field took: serde cannot deny unknown fields through
+    /// `flatten`, so [`Sway::validate`] refuses them by name.
+    #[serde(flatten)]
+    unknown: BTreeMap<String, IgnoredAny>,
+}
+
+/// Hold a point with a little sway in position and attitude.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Hover {
+    #[serde(default = "centre")]
+    pub centre: [f64; 3],
+    #[serde(flatten)]
+    pub sway: Sway,
 }
 
 /// Roam over the target within bounds.
@@ -70,7 +83,6 @@ pub struct Wander {
 
 /// Hover at `start` for `hold` s, descend to `end` over `duration` s, hover there.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Descent {
     #[serde(default = "descent_start")]
     pub start: [f64; 3],
@@ -80,16 +92,8 @@ pub struct Descent {
     pub hold: f64,
     #[serde(default = "duration")]
     pub duration: f64,
-    #[serde(default = "sway")]
-    pub sway: [f64; 3],
-    #[serde(default = "tilt")]
-    pub tilt: f64,
-    #[serde(default)]
-    pub yaw: f64,
-    #[serde(default = "yaw_sway")]
-    pub yaw_sway: f64,
-    #[serde(default = "period")]
-    pub period: f64,
+    #[serde(flatten)]
+    pub sway: Sway,
 }
 
 /// Static poses: `per_cell` random poses in each (altitude band x tilt band) cell.
@@ -210,13 +214,55 @@ fn band_ok(b: [f64; 2], lo: f64, hi: f64) -> bool {
     b.iter().all(|v| v.is_finite()) && b[0] <= b[1] && b[0] >= lo && b[1] <= hi
 }
 
+fn amplitude_ok(a: &[f64]) -> bool {
+    a.iter().all(|v| v.is_finite() && *v >= 0.0 && *v < 10.0)
+}
+fn angle_ok(a: f64) -> bool {
+    a.is_finite() && (0.0..1.2).contains(&a)
+}
+fn period_ok(p: f64) -> bool {
+    p.is_finite() && p > 0.05 && p < 1e5
+}
+
+impl Sway {
+    fn validate(&self) -> Result<(), SpecError> {
+        if let Some(key) = self.unknown.keys().next() {
+            return Err((
+                format!("motion.{key}"),
+                "is not a key of this motion".into(),
+            ));
+        }
+        check(amplitude_ok(&self.amplitude), "sway", "must be 0 to 10 m")?;
+        check(angle_ok(self.tilt), "tilt", "must be 0 to 1.2 rad")?;
+        check(
+            self.yaw.is_finite() && amplitude_ok(&[self.yaw_sway]),
+            "yaw_sway",
+            "must be finite, >= 0",
+        )?;
+        check(period_ok(self.period), "period", "must be 0.05 to 1e5 s")
+    }
+
+    /// The pose swaying about `centre`, `s(k)` the k-th wiggle (x, y, z, roll, pitch,
+    /// yaw) at this instant.
+    fn about(&self, centre: [f64; 3], s: impl Fn(usize) -> f64) -> Pose {
+        let a = self.amplitude;
+        Pose::from_rpy(
+            Vector3::new(
+                centre[0] + a[0] * s(0),
+                centre[1] + a[1] * s(1),
+                centre[2] + a[2] * s(2),
+            ),
+            self.tilt * s(3),
+            self.tilt * s(4),
+            self.yaw + self.yaw_sway * s(5),
+        )
+    }
+}
+
 impl MotionSpec {
     /// Checks values; the error names the key.
     pub fn validate(&self) -> Result<(), SpecError> {
         let pos = |p: &[f64; 3]| p.iter().all(|v| v.is_finite()) && p[2] > 0.02 && p[2] < 50.0;
-        let amp = |a: &[f64]| a.iter().all(|v| v.is_finite() && *v >= 0.0 && *v < 10.0);
-        let angle = |a: f64| a.is_finite() && (0.0..1.2).contains(&a);
-        let period = |p: f64| p.is_finite() && p > 0.05 && p < 1e5;
         match self {
             MotionSpec::Hover(h) => {
                 check(
@@ -224,14 +270,7 @@ impl MotionSpec {
                     "centre",
                     "must be finite with 0.02 m < z < 50 m",
                 )?;
-                check(amp(&h.sway), "sway", "must be 0 to 10 m")?;
-                check(angle(h.tilt), "tilt", "must be 0 to 1.2 rad")?;
-                check(
-                    h.yaw.is_finite() && amp(&[h.yaw_sway]),
-                    "yaw_sway",
-                    "must be finite, >= 0",
-                )?;
-                check(period(h.period), "period", "must be 0.05 to 1e5 s")
+                h.sway.validate()
             }
             MotionSpec::Wander(w) => {
                 check(
@@ -239,19 +278,19 @@ impl MotionSpec {
                     "centre",
                     "must be finite",
                 )?;
-                check(amp(&w.extent), "extent", "must be 0 to 10 m")?;
+                check(amplitude_ok(&w.extent), "extent", "must be 0 to 10 m")?;
                 check(
                     band_ok(w.altitude, 0.02, 50.0),
                     "altitude",
                     "must be [low, high] in 0.02 .. 50 m",
                 )?;
-                check(angle(w.tilt), "tilt", "must be 0 to 1.2 rad")?;
+                check(angle_ok(w.tilt), "tilt", "must be 0 to 1.2 rad")?;
                 check(
                     band_ok(w.yaw, -10.0, 10.0),
                     "yaw",
                     "must be [low, high] within +-10 rad",
                 )?;
-                check(period(w.period), "period", "must be 0.05 to 1e5 s")
+                check(period_ok(w.period), "period", "must be 0.05 to 1e5 s")
             }
             MotionSpec::Descent(d) => {
                 check(
@@ -270,14 +309,7 @@ impl MotionSpec {
                     "duration",
                     "must be > 0 s",
                 )?;
-                check(amp(&d.sway), "sway", "must be 0 to 10 m")?;
-                check(angle(d.tilt), "tilt", "must be 0 to 1.2 rad")?;
-                check(
-                    d.yaw.is_finite() && amp(&[d.yaw_sway]),
-                    "yaw_sway",
-                    "must be finite, >= 0",
-                )?;
-                check(period(d.period), "period", "must be 0.05 to 1e5 s")
+                d.sway.validate()
             }
             MotionSpec::Grid(g) => {
                 check(
@@ -330,9 +362,9 @@ impl Motion {
         spec.validate()?;
         let mut rng = StdRng::seed_from_u64(seed ^ 0x6d07_1011);
         let p = match &spec {
-            MotionSpec::Hover(h) => h.period,
+            MotionSpec::Hover(h) => h.sway.period,
             MotionSpec::Wander(w) => w.period,
-            MotionSpec::Descent(d) => d.period,
+            MotionSpec::Descent(d) => d.sway.period,
             MotionSpec::Grid(_) => 1.0,
         };
         let wiggles = [0; 6].map(|_| Wiggle::new(&mut rng, p));
@@ -363,16 +395,8 @@ impl Motion {
     /// The camera pose of `frame` at time `t` s.
     pub fn pose(&self, frame: u64, t: f64) -> Pose {
         let s = |k: usize| self.wiggles[k].at(t);
-        let sway = |c: [f64; 3], a: [f64; 3]| {
-            Vector3::new(c[0] + a[0] * s(0), c[1] + a[1] * s(1), c[2] + a[2] * s(2))
-        };
         match &self.spec {
-            MotionSpec::Hover(h) => Pose::from_rpy(
-                sway(h.centre, h.sway),
-                h.tilt * s(3),
-                h.tilt * s(4),
-                h.yaw + h.yaw_sway * s(5),
-            ),
+            MotionSpec::Hover(h) => h.sway.about(h.centre, s),
             MotionSpec::Wander(w) => {
                 let z = w.altitude[0] + (w.altitude[1] - w.altitude[0]) * (0.5 + 0.5 * s(2));
                 let p = Vector3::new(
@@ -387,12 +411,7 @@ impl Motion {
                 let x = ((t - d.hold) / d.duration).clamp(0.0, 1.0);
                 let e = x * x * (3.0 - 2.0 * x);
                 let c = [0, 1, 2].map(|i| d.start[i] + (d.end[i] - d.start[i]) * e);
-                Pose::from_rpy(
-                    sway(c, d.sway),
-                    d.tilt * s(3),
-                    d.tilt * s(4),
-                    d.yaw + d.yaw_sway * s(5),
-                )
+                d.sway.about(c, s)
             }
             MotionSpec::Grid(_) => self.grid[(frame as usize) % self.grid.len()],
         }

@@ -2,6 +2,9 @@
 //! go through the same code, and the truth is always the known pose.
 #![allow(dead_code)]
 
+pub mod fidelity;
+pub mod likeness;
+
 use estimator::{Camera, Grating, Pose, RgbImage, Target};
 use nalgebra::{Point2, Vector3};
 use std::path::{Path, PathBuf};

@@ -95,6 +95,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     println!("(phases in rad; rms = window phase residual at the reference poses)");
+    for s in report.iter().filter(|s| !s.k_fitted && !args.psi_only) {
+        println!(
+            "{}: the reference poses are too alike to fit k (its windows' phase excursions \
+             spread under a radian); psi fitted alone, k kept",
+            s.name
+        );
+    }
     std::fs::write(&args.out, calibrated.to_toml_string())
         .with_context(|| format!("writing {}", args.out.display()))?;
     println!("wrote {}", args.out.display());

@@ -7,20 +7,44 @@
 //! when the window holds a full period, for the gamma-bent triangle wave). The small
 //! residual phase `eps = atan2(-c, b)` is what the true phase exceeds the predicted one
 //! by in that window: the measurement is "absolute phase here = predicted + eps".
-//! Fitting over whole periods of the moire rejects what else the brightness carries:
-//! the mean level, the raw coarse ruling (3 to 9 px lines) and the aliased fine ruling,
-//! all far from the moire frequency.
+//! Fitting over whole periods of the moire rejects what else the brightness carries
+//! when it is far from the moire frequency: the mean level, the raw coarse ruling (3 to
+//! 9 px lines), most of the aliased fine ruling.
+//!
+//! Not all of it: the rulings' own terms, folded by the sensor's sampling, can land on
+//! the moire (heights and headings where the rulings line up with the pixel grid).
+//! [`super::alias`] predicts them from the pose. Every term that could move a window's
+//! phase gets a cosine and a sine of its predicted phase, scaled by its predicted
+//! strength, with one amplitude per term for the whole strip (its offset is the
+//! ruling's, common to the strip) under a prior of the strength the model gives.
+//! With [`DemodSettings::nuisance`] those are fitted (the windows' own parameters
+//! eliminated) and removed; what they can still do to a window's phase is its `leak`:
+//! small where a term is separable from the moire, large where it is not.
 
+use super::alias::{local_frequencies, strip_terms, window_terms, Term, MAX_TERMS};
 use super::footprint::Footprint;
 use super::model::StripModel;
 use super::rays::RayTable;
 use crate::camera::Camera;
 use crate::image::RgbImage;
 use crate::pose::Pose;
-use nalgebra::{Point2, SMatrix, SVector, Vector2, Vector3};
+use crate::target::Pitch;
+use nalgebra::{DMatrix, DVector, Point2, SMatrix, SVector, Vector2, Vector3};
+use std::f64::consts::{PI, TAU};
 
 /// Most windows along one strip.
 pub const MAX_WINDOWS: usize = 16;
+
+/// Nuisance columns: a cosine and a sine for each followed term.
+const NC: usize = 2 * MAX_TERMS;
+
+/// Prior on a followed term's strip amplitude, in units of the strip's mean moire
+/// amplitude (the columns are scaled by the predicted relative strength, so the model
+/// says 1; this leaves room for its error).
+const TERM_PRIOR: f64 = 1.5;
+
+/// Least phase, rad, a term must be able to move some window by to be fitted.
+const MIN_LEAK: f64 = 0.01;
 
 /// One window's phase measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,6 +67,10 @@ pub struct WindowPhase {
     pub count: usize,
     /// Along-strip coordinate of the window's centre on the target, m.
     pub along: f64,
+    /// One-sigma phase error, rad, the rulings' folded terms leave in this window:
+    /// common to the strip's windows (one amplitude per term and strip), so not to be
+    /// averaged down over them. See [`super::alias`].
+    pub leak: f64,
 }
 
 /// How to cut a strip into windows.
@@ -52,12 +80,12 @@ pub struct DemodSettings {
     pub margin: f64,
     /// Fit the second harmonic as well, when a window holds a full period.
     pub second_harmonic: bool,
-    /// Fit the raw rulings (top and bottom) as nuisance terms: near the height where the
-    /// fine ruling images at one pixel per line, the sensor aliases it to a frequency
-    /// close to the moire's, and unmodelled it biases the phase.
-    pub rulings: bool,
+    /// Fit the rulings' predicted folded terms (one amplitude per term over the strip)
+    /// and remove them; off, their predicted leakage only goes into `leak`.
+    pub nuisance: bool,
 }
 
+/// Per-window sums of the moire normal equations.
 #[derive(Clone, Copy)]
 struct Acc<const P: usize> {
     ata: SMatrix<f64, P, P>,
@@ -67,6 +95,11 @@ struct Acc<const P: usize> {
     ray: Vector2<f64>,
     phi_min: f64,
     phi_max: f64,
+    /// Moire basis times each term column, term columns' products and their
+    /// products with the brightness (unscaled by the terms' strengths).
+    cross: [SVector<f64, P>; NC],
+    dd: [[f64; NC]; NC],
+    g: [f64; NC],
 }
 
 impl<const P: usize> Acc<P> {
@@ -79,6 +112,9 @@ impl<const P: usize> Acc<P> {
             ray: Vector2::zeros(),
             phi_min: f64::INFINITY,
             phi_max: f64::NEG_INFINITY,
+            cross: [SVector::zeros(); NC],
+            dd: [[0.0; NC]; NC],
+            g: [0.0; NC],
         }
     }
 }
@@ -101,140 +137,285 @@ pub fn demodulate(
     let period = strip.period_on_target(h);
     let count = ((usable / period).floor() as usize).clamp(1, MAX_WINDOWS);
     let full_periods = usable / period >= 0.95;
-    if settings.second_harmonic && full_periods && settings.rulings {
-        run::<9>(
-            image,
-            table,
-            camera,
-            pose,
-            strip_index,
-            strip,
-            settings,
-            count,
-        )
-    } else if settings.second_harmonic && full_periods {
-        run::<5>(
-            image,
-            table,
-            camera,
-            pose,
-            strip_index,
-            strip,
-            settings,
-            count,
-        )
-    } else {
-        run::<3>(
-            image,
-            table,
-            camera,
-            pose,
-            strip_index,
-            strip,
-            settings,
-            count,
-        )
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run<const P: usize>(
-    image: &RgbImage,
-    table: &RayTable,
-    camera: &Camera,
-    pose: &Pose,
-    strip_index: usize,
-    strip: &StripModel,
-    settings: &DemodSettings,
-    count: usize,
-) -> Vec<WindowPhase> {
-    let Some(footprint) = Footprint::of_strip(camera, table, pose, strip, settings.margin) else {
-        return Vec::new();
+    let job = Job {
+        image,
+        table,
+        camera,
+        pose,
+        strip_index,
+        strip,
+        settings,
+        count,
     };
-    let r = pose.rotation.to_rotation_matrix();
-    let m = r.matrix();
-    let c = pose.position;
-    let first = strip.start + settings.margin;
-    let width = (strip.end - strip.start - 2.0 * settings.margin) / count as f64;
-    let mut acc = [Acc::<P>::new(); MAX_WINDOWS];
-    let ruling = std::f64::consts::TAU / strip.wavelength;
-    for (by, span) in footprint.rows() {
-        for bx in span {
-            let n = table.ray(bx, by);
-            let ray = m * Vector3::new(n.x, n.y, 1.0);
-            if ray.z >= -1e-9 {
-                continue;
-            }
-            let t = -c.z / ray.z;
-            let q = Vector2::new(c.x + t * ray.x, c.y + t * ray.y);
-            let (along, across) = strip.coords(q);
-            if !strip.inside(along, across, settings.margin) {
-                continue;
-            }
-            let k = (((along - first) / width) as usize).min(count - 1);
-            let Some(phi) = strip.phase(&ray) else {
-                continue;
-            };
-            let grey = table.block_grey(image, bx, by);
-            let (s, co) = phi.sin_cos();
-            let mut basis = SVector::<f64, P>::zeros();
-            basis[0] = 1.0;
-            basis[1] = co;
-            basis[2] = s;
-            if P >= 5 {
-                basis[3] = co * co - s * s;
-                basis[4] = 2.0 * s * co;
-            }
-            if P == 9 {
-                // Top ruling at the block centre, and the bottom one seen through the
-                // stack (its phase is the top's plus the moire phase).
-                let (st, ct) = (ruling * (along - strip.start)).sin_cos();
-                basis[5] = ct;
-                basis[6] = st;
-                basis[7] = ct * co - st * s;
-                basis[8] = st * co + ct * s;
-            }
-            let a = &mut acc[k];
-            // Only the upper triangle is accumulated; mirrored before solving.
-            for i in 0..P {
-                for j in i..P {
-                    a.ata[(i, j)] += basis[i] * basis[j];
-                }
-                a.atb[i] += basis[i] * grey;
-            }
-            a.bb += grey * grey;
-            a.n += 1;
-            a.ray += n;
-            a.phi_min = a.phi_min.min(phi);
-            a.phi_max = a.phi_max.max(phi);
-        }
+    if settings.second_harmonic && full_periods {
+        job.run::<5>()
+    } else {
+        job.run::<3>()
     }
-    let mut out = Vec::with_capacity(count);
-    for (k, a) in acc.iter().take(count).enumerate() {
-        if let Some(w) = finish(
-            a,
-            strip_index,
-            strip,
-            pose,
-            camera,
-            first + (k as f64 + 0.5) * width,
-        ) {
-            out.push(w);
-        }
-    }
-    out
 }
 
-fn finish<const P: usize>(
-    a: &Acc<P>,
+/// One strip's demodulation.
+struct Job<'a, 'b> {
+    image: &'a RgbImage<'b>,
+    table: &'a RayTable,
+    camera: &'a Camera,
+    pose: &'a Pose,
     strip_index: usize,
-    strip: &StripModel,
-    pose: &Pose,
-    camera: &Camera,
-    along: f64,
-) -> Option<WindowPhase> {
-    // A window must hold enough blocks and most of a fringe period for a phase.
-    if a.n < 3 * P || a.phi_max - a.phi_min < 0.6 * std::f64::consts::PI {
+    strip: &'a StripModel,
+    settings: &'a DemodSettings,
+    count: usize,
+}
+
+/// One window's moire-only solution, and its term columns scaled by the strengths.
+struct Solved<const P: usize> {
+    chol: nalgebra::Cholesky<f64, nalgebra::Const<P>>,
+    inv: SMatrix<f64, P, P>,
+    cross: DMatrix<f64>,
+    dd: DMatrix<f64>,
+    g: DVector<f64>,
+    amplitude: f64,
+    var: f64,
+    /// Phase change per unit change of the window's right-hand side.
+    dir: SVector<f64, P>,
+}
+
+impl Job<'_, '_> {
+    fn run<const P: usize>(&self) -> Vec<WindowPhase> {
+        let (strip, settings, count) = (self.strip, self.settings, self.count);
+        let Some(footprint) =
+            Footprint::of_strip(self.camera, self.table, self.pose, strip, settings.margin)
+        else {
+            return Vec::new();
+        };
+        let m = *self.pose.rotation.to_rotation_matrix().matrix();
+        let c = self.pose.position;
+        let first = strip.start + settings.margin;
+        let width = (strip.end - strip.start - 2.0 * settings.margin) / count as f64;
+        let centre = |k: usize| first + (k as f64 + 0.5) * width;
+        // The rulings' terms this strip's windows pass, predicted at their centres.
+        let across = 0.5 * (strip.band[0] + strip.band[1]);
+        let per_window: Vec<Vec<Term>> = (0..count)
+            .map(|k| {
+                local_frequencies(self.camera, self.pose, strip, centre(k), across)
+                    .map(|(t, m)| window_terms(t, m, self.table.block()))
+                    .unwrap_or_default()
+            })
+            .collect();
+        let terms = strip_terms(&per_window);
+        let nc = 2 * terms.len();
+        let ruling = TAU / strip.wavelength;
+        let mut acc = [Acc::<P>::new(); MAX_WINDOWS];
+        for (by, span) in footprint.rows() {
+            for bx in span {
+                let n = self.table.ray(bx, by);
+                let ray = m * Vector3::new(n.x, n.y, 1.0);
+                if ray.z >= -1e-9 {
+                    continue;
+                }
+                let t = -c.z / ray.z;
+                let q = Vector2::new(c.x + t * ray.x, c.y + t * ray.y);
+                let (along, across) = strip.coords(q);
+                if !strip.inside(along, across, settings.margin) {
+                    continue;
+                }
+                let k = (((along - first) / width) as usize).min(count - 1);
+                let Some(phi) = strip.phase(&ray) else {
+                    continue;
+                };
+                let grey = self.table.block_grey(self.image, bx, by);
+                let (s, co) = phi.sin_cos();
+                let mut basis = SVector::<f64, P>::zeros();
+                basis[0] = 1.0;
+                basis[1] = co;
+                basis[2] = s;
+                if P >= 5 {
+                    basis[3] = co * co - s * s;
+                    basis[4] = 2.0 * s * co;
+                }
+                let a = &mut acc[k];
+                if nc > 0 {
+                    // Each term's phase here: the top ruling's times its order plus
+                    // the moire's times the bottom ruling's order.
+                    let rho = ruling * (along - strip.start);
+                    let mut v = [0.0; NC];
+                    for (j, t) in terms.iter().enumerate() {
+                        let (st, ct) = (t.top as f64 * rho + t.bottom as f64 * phi).sin_cos();
+                        v[2 * j] = ct;
+                        v[2 * j + 1] = st;
+                    }
+                    for i in 0..nc {
+                        a.cross[i] += basis * v[i];
+                        a.g[i] += grey * v[i];
+                        for j in i..nc {
+                            a.dd[i][j] += v[i] * v[j];
+                        }
+                    }
+                }
+                // Only the upper triangle is accumulated; mirrored before solving.
+                for i in 0..P {
+                    for j in i..P {
+                        a.ata[(i, j)] += basis[i] * basis[j];
+                    }
+                    a.atb[i] += basis[i] * grey;
+                }
+                a.bb += grey * grey;
+                a.n += 1;
+                a.ray += n;
+                a.phi_min = a.phi_min.min(phi);
+                a.phi_max = a.phi_max.max(phi);
+            }
+        }
+        let mut solved: Vec<Option<Solved<P>>> = (0..count)
+            .map(|k| solve_window(&acc[k], &terms, &per_window[k]))
+            .collect();
+        let keep = leaking_columns(&solved, nc);
+        for s in solved.iter_mut().flatten() {
+            s.cross = s.cross.select_columns(&keep);
+            s.dd = s.dd.select_rows(&keep).select_columns(&keep);
+            s.g = s.g.select_rows(&keep);
+        }
+        let nc = keep.len();
+        let (amps, cov) = self.strip_amplitudes(&acc, &solved, nc);
+        let mut out = Vec::with_capacity(count);
+        for (k, sol) in solved.iter().enumerate() {
+            if let Some(sol) = sol {
+                if let Some(w) = self.finish(&acc[k], sol, centre(k), &amps, &cov) {
+                    out.push(w);
+                }
+            }
+        }
+        out
+    }
+
+    /// The strip's term amplitudes (with their covariance) by eliminating every
+    /// window's own moire parameters: zero with the prior's covariance when the
+    /// terms are only to be accounted for, not removed.
+    fn strip_amplitudes<const P: usize>(
+        &self,
+        acc: &[Acc<P>],
+        solved: &[Option<Solved<P>>],
+        nc: usize,
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        let used: Vec<(usize, &Solved<P>)> = solved
+            .iter()
+            .enumerate()
+            .filter_map(|(k, s)| s.as_ref().map(|s| (k, s)))
+            .collect();
+        let zero = (DVector::zeros(nc), DMatrix::zeros(nc, nc));
+        if nc == 0 || used.is_empty() {
+            return zero;
+        }
+        let nw = used.len() as f64;
+        let var = used.iter().map(|(_, s)| s.var).sum::<f64>() / nw;
+        let amp = used.iter().map(|(_, s)| s.amplitude).sum::<f64>() / nw;
+        let prior = (TERM_PRIOR * amp).powi(2);
+        if !self.settings.nuisance {
+            return (zero.0, DMatrix::identity(nc, nc) * prior);
+        }
+        let mut sm = DMatrix::identity(nc, nc) * (var / prior);
+        let mut r = DVector::zeros(nc);
+        for (k, s) in &used {
+            let w = DMatrix::from_fn(P, nc, |i, j| s.cross[(i, j)]);
+            let inv = DMatrix::from_fn(P, P, |i, j| s.inv[(i, j)]);
+            let atb = DVector::from_fn(P, |i, _| acc[*k].atb[i]);
+            let iw = &inv * &w;
+            sm += &s.dd - w.transpose() * &iw;
+            r += &s.g - iw.transpose() * atb;
+        }
+        let Some(ch) = sm.clone().cholesky() else {
+            return (zero.0, DMatrix::identity(nc, nc) * prior);
+        };
+        let a = ch.solve(&r);
+        let cov = ch.inverse() * var;
+        (a, cov)
+    }
+
+    fn finish<const P: usize>(
+        &self,
+        a: &Acc<P>,
+        s: &Solved<P>,
+        along: f64,
+        amps: &DVector<f64>,
+        cov: &DMatrix<f64>,
+    ) -> Option<WindowPhase> {
+        let nc = amps.len();
+        // The window's moire parameters with the strip's terms taken out.
+        let mut rhs = a.atb;
+        let mut bb = a.bb;
+        if nc > 0 && self.settings.nuisance {
+            for i in 0..P {
+                rhs[i] -= (0..nc).map(|j| s.cross[(i, j)] * amps[j]).sum::<f64>();
+            }
+            bb += -2.0 * s.g.dot(amps) + amps.dot(&(&s.dd * amps));
+        }
+        let x = s.chol.solve(&rhs);
+        let rss = (bb - x.dot(&rhs)).max(0.0);
+        let mut var = rss / (a.n - P) as f64;
+        if self.strip.pitch == Pitch::Coarse {
+            // The coarse rulings (5 mm) image at a fraction of a cycle a pixel: their
+            // terms fold far from the coarse moire and take mostly what is not moire.
+            // The noise stays the moire-only fit's, which also holds the unmodelled
+            // shape of a window shorter than a period.
+            var = var.max(s.var);
+        }
+        let (b, c) = (x[1], x[2]);
+        let amplitude = (b * b + c * c).sqrt();
+        if !(amplitude > 0.0) || !amplitude.is_finite() {
+            return None;
+        }
+        // Covariance of (b, c) is var * inv[1..3, 1..3]; project it on the phase.
+        let inv = &s.inv;
+        let (cb, cc) = (c / amplitude, -b / amplitude);
+        let var_phase = var
+            * (inv[(1, 1)] * cb * cb + 2.0 * inv[(1, 2)] * cb * cc + inv[(2, 2)] * cc * cc)
+            / (amplitude * amplitude);
+        // What the terms' amplitudes' uncertainty does to the phase, through the
+        // part of each term the window's moire columns take.
+        let mut leak2 = 0.0;
+        if nc > 0 {
+            let d = SVector::<f64, P>::from_fn(|i, _| inv[(1, i)] * cb + inv[(2, i)] * cc);
+            let e = DVector::from_fn(nc, |j, _| (0..P).map(|i| d[i] * s.cross[(i, j)]).sum());
+            leak2 = e.dot(&(cov * &e)) / (amplitude * amplitude);
+        }
+        let ray = a.ray / a.n as f64;
+        let dir = self.pose.rotation * Vector3::new(ray.x, ray.y, 1.0);
+        let predicted = self.strip.phase(&dir)?;
+        Some(WindowPhase {
+            strip: self.strip_index,
+            ray,
+            pixel: self.camera.normalized_to_pixel(ray),
+            predicted,
+            residual: (-c).atan2(b),
+            sigma: var_phase.sqrt(),
+            amplitude,
+            count: a.n,
+            along,
+            leak: leak2.sqrt(),
+        })
+    }
+}
+
+/// The term columns (cosine and sine of a term together) that could move some
+/// window's phase by more than [`MIN_LEAK`] under their prior: the only ones worth
+/// fitting, since a term the windows' fits are blind to cannot bias them.
+fn leaking_columns<const P: usize>(solved: &[Option<Solved<P>>], nc: usize) -> Vec<usize> {
+    let mut keep = Vec::new();
+    for j in (0..nc).step_by(2) {
+        let leaks = solved.iter().flatten().any(|s| {
+            let e = |c: usize| (0..P).map(|i| s.dir[i] * s.cross[(i, c)]).sum::<f64>();
+            TERM_PRIOR * s.amplitude * e(j).hypot(e(j + 1)) > MIN_LEAK
+        });
+        if leaks {
+            keep.extend([j, j + 1]);
+        }
+    }
+    keep
+}
+
+/// A window's moire-only fit (enough blocks and most of a fringe period, or `None`),
+/// and its term columns scaled by the terms' predicted strengths in this window.
+fn solve_window<const P: usize>(a: &Acc<P>, terms: &[Term], own: &[Term]) -> Option<Solved<P>> {
+    if a.n < 3 * P || a.phi_max - a.phi_min < 0.6 * PI {
         return None;
     }
     let mut ata = a.ata;
@@ -245,32 +426,125 @@ fn finish<const P: usize>(
     }
     let chol = ata.cholesky()?;
     let x = chol.solve(&a.atb);
-    let rss = (a.bb - x.dot(&a.atb)).max(0.0);
-    let dof = (a.n - P) as f64;
-    let var = rss / dof;
-    let (b, c) = (x[1], x[2]);
-    let amplitude = (b * b + c * c).sqrt();
-    if !(amplitude > 0.0) || !amplitude.is_finite() {
-        return None;
-    }
-    // Covariance of (b, c) is var * inv(ata)[1..3, 1..3]; project it on the phase direction.
+    let var = (a.bb - x.dot(&a.atb)).max(0.0) / (a.n - P) as f64;
+    let amplitude = (x[1] * x[1] + x[2] * x[2]).sqrt();
     let inv = chol.inverse();
-    let (cb, cc) = (c / amplitude, -b / amplitude);
-    let var_phase = var
-        * (inv[(1, 1)] * cb * cb + 2.0 * inv[(1, 2)] * cb * cc + inv[(2, 2)] * cc * cc)
-        / (amplitude * amplitude);
-    let ray = a.ray / a.n as f64;
-    let dir = pose.rotation * Vector3::new(ray.x, ray.y, 1.0);
-    let predicted = strip.phase(&dir)?;
-    Some(WindowPhase {
-        strip: strip_index,
-        ray,
-        pixel: camera.normalized_to_pixel(ray),
-        predicted,
-        residual: (-c).atan2(b),
-        sigma: var_phase.sqrt(),
+    let (cb, cc) = (x[2] / amplitude, -x[1] / amplitude);
+    let dir = SVector::<f64, P>::from_fn(|i, _| (inv[(1, i)] * cb + inv[(2, i)] * cc) / amplitude);
+    let nc = 2 * terms.len();
+    let scale: Vec<f64> = terms
+        .iter()
+        .flat_map(|t| {
+            let s = own
+                .iter()
+                .find(|o| o.top == t.top && o.bottom == t.bottom)
+                .map_or(0.0, |o| o.amplitude);
+            [s, s]
+        })
+        .collect();
+    let cross = DMatrix::from_fn(P, nc, |i, j| a.cross[j][i] * scale[j]);
+    let dd = DMatrix::from_fn(nc, nc, |i, j| {
+        let (lo, hi) = (i.min(j), i.max(j));
+        a.dd[lo][hi] * scale[i] * scale[j]
+    });
+    let g = DVector::from_fn(nc, |i, _| a.g[i] * scale[i]);
+    Some(Solved {
+        inv,
+        dir,
+        chol,
+        cross,
+        dd,
+        g,
         amplitude,
-        count: a.n,
-        along,
+        var,
     })
+}
+
+/// Widens the phase sigmas of one strip's windows by what their amplitudes say they
+/// carry besides the moire.
+///
+/// Whatever else lands at the moire's frequency in a window (a ruling folded onto it
+/// by the sampling, exactly so when the rulings line up with the pixel rows near the
+/// fold heights) adds a vector to the fitted `(b, c)`: along the moire's it changes the
+/// amplitude, across it the phase, by the same amount on average. The moire's own
+/// amplitude is smooth along a strip (a few per cent of vignetting), so the windows'
+/// amplitude scatter about a straight line, beyond what their noise gives (the noise
+/// moves the amplitude by `sigma` relative, as it moves the phase), is the size of that
+/// extra vector: every window's phase sigma takes it in quadrature. Clean frames come
+/// out unchanged; a contaminated strip is down-weighted instead of biasing the pose.
+pub fn widen_for_contamination(windows: &mut [WindowPhase]) {
+    let n = windows.len();
+    if n < 4 {
+        return;
+    }
+    let nf = n as f64;
+    let (sx, sa) = windows
+        .iter()
+        .fold((0.0, 0.0), |(x, a), w| (x + w.along, a + w.amplitude));
+    let (mx, ma) = (sx / nf, sa / nf);
+    let (mut sxx, mut sxa) = (0.0, 0.0);
+    for w in windows.iter() {
+        sxx += (w.along - mx) * (w.along - mx);
+        sxa += (w.along - mx) * (w.amplitude - ma);
+    }
+    let slope = if sxx > 0.0 { sxa / sxx } else { 0.0 };
+    let mut dev2 = 0.0;
+    let mut noise2 = 0.0;
+    for w in windows.iter() {
+        let line = ma + slope * (w.along - mx);
+        if !(line > 0.0) {
+            return;
+        }
+        let d = (w.amplitude - line) / line;
+        dev2 += d * d;
+        noise2 += w.sigma * w.sigma;
+    }
+    let extra2 = dev2 / (nf - 2.0) - noise2 / nf;
+    if extra2 > 0.0 {
+        for w in windows.iter_mut() {
+            w.sigma = (w.sigma * w.sigma + extra2).sqrt();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn windows(amplitudes: &[f64]) -> Vec<WindowPhase> {
+        amplitudes
+            .iter()
+            .enumerate()
+            .map(|(k, &a)| WindowPhase {
+                strip: 0,
+                ray: Vector2::zeros(),
+                pixel: Point2::origin(),
+                predicted: 0.0,
+                residual: 0.0,
+                sigma: 0.02,
+                amplitude: a,
+                count: 100,
+                along: 0.01 * k as f64,
+                leak: 0.0,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn clean_strips_keep_their_sigmas_and_contaminated_ones_widen() {
+        // A smooth vignetting trend with 1 % scatter (under the 2 % phase noise).
+        let mut clean = windows(&[600.0, 606.0, 609.0, 618.0, 621.0, 630.0]);
+        widen_for_contamination(&mut clean);
+        assert!(clean.iter().all(|w| w.sigma == 0.02));
+        // Amplitudes scattered by 30 %: something else sits at the moire frequency.
+        let mut dirty = windows(&[650.0, 410.0, 615.0, 400.0, 670.0, 540.0, 610.0]);
+        widen_for_contamination(&mut dirty);
+        let s = dirty[0].sigma;
+        assert!(s > 0.15 && s < 0.4, "{s}");
+        assert!(dirty.iter().all(|w| w.sigma == s));
+        // Too few windows to tell a trend from contamination: left alone.
+        let mut few = windows(&[650.0, 410.0, 615.0]);
+        widen_for_contamination(&mut few);
+        assert!(few.iter().all(|w| w.sigma == 0.02));
+    }
 }

@@ -1,6 +1,6 @@
 //! The joint least-squares fit: one Levenberg-Marquardt problem for the 6-DOF pose (and,
-//! optionally, the camera's focal length, principal point and k1) over the five lights'
-//! image positions and the window phases of every strip.
+//! optionally, the camera's focal length, principal point and k1 under a prior) over
+//! the five lights' image positions and the window phases of every strip.
 //!
 //! Why both: a window's phase measures the angle of the rays through it (attitude and
 //! lens), the lights where known target points appear (the pixel-to-target map). Only
@@ -8,42 +8,25 @@
 //! gradient across the image (f k L / d pixels a period) is what fixes the focal length,
 //! so a slightly wrong camera file does not become a wrong height.
 //!
-//! Parameters are increments: position (m), rotation `R = R0 Exp(w)` (camera frame, rad),
-//! then the lens ones. Pose columns of the Jacobian are analytic, lens ones numeric.
+//! With the lens held, [`Problem::lens_evidence`] still says what the frame knows about
+//! the lens: the Schur complement of the pose in the normal equations (the lens
+//! information with the pose marginalised out), the gradient there, and how the pose
+//! would move with the lens. That is what tests the camera file against each frame and
+//! what the solver accumulates to learn the lens.
+//!
+//! Parameters are increments: position (m), rotation `R = R0 Exp(w)` (camera frame,
+//! rad), then the lens offsets ([`super::lens`]). All Jacobian columns are analytic.
 
 use super::demod::WindowPhase;
+use super::lens::{pixel_derivative, ray_derivative, with_offsets, LensPrior};
 use super::model::StripModel;
-use crate::camera::{Camera, Distortion};
+use crate::camera::Camera;
 use crate::pose::Pose;
-use nalgebra::{DMatrix, DVector, Matrix3, Point2, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    DMatrix, DVector, Matrix3, Matrix4, Matrix6, Matrix6x4, Point2, UnitQuaternion, Vector2,
+    Vector3, Vector4,
+};
 use std::f64::consts::TAU;
-
-/// Which lens parameters the fit may move, and the prior that holds them to the file.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LensFreedom {
-    /// Free focal length (fx and fy scaled together) and principal point and k1.
-    pub free: bool,
-    /// Prior one-sigma: relative focal, principal point (px), k1.
-    pub sigma_focal: f64,
-    pub sigma_centre_px: f64,
-    pub sigma_k1: f64,
-}
-
-impl LensFreedom {
-    pub const FIXED: LensFreedom = LensFreedom {
-        free: false,
-        sigma_focal: 0.0,
-        sigma_centre_px: 0.0,
-        sigma_k1: 0.0,
-    };
-    fn count(&self) -> usize {
-        if self.free {
-            4
-        } else {
-            0
-        }
-    }
-}
 
 /// A light measurement: known target point, measured pixel, one-sigma px.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -57,19 +40,34 @@ pub struct LightObs {
 #[derive(Debug, Clone)]
 pub struct FitResult {
     pub pose: Pose,
-    /// The lens the fit ended with (the file's when the lens was fixed).
+    /// The lens the fit ended with (the base camera when the lens was held).
     pub camera: Camera,
-    /// Sum of squared normalised residuals, and its degrees of freedom.
+    /// Sum of squared normalised residuals (prior rows included), and its dof.
     pub chi2: f64,
     pub dof: usize,
-    /// Pose covariance (position m, rotation increment rad), scaled by the residual.
-    pub covariance: nalgebra::Matrix6<f64>,
+    /// Pose covariance (position m, rotation increment rad), scaled by the residual;
+    /// with the lens free, marginal over the lens.
+    pub covariance: Matrix6<f64>,
+    /// Pose covariance were the lens known exactly (what the frame's own noise allows).
+    pub conditional: Matrix6<f64>,
     /// Normalised residuals: lights (2 per light) then windows, in input order.
     pub residuals: Vec<f64>,
     pub iterations: usize,
-    /// Lens offsets from the base camera (relative focal, centre u, v px, k1) and their
-    /// covariance (scaled like the pose's), when the lens was free.
-    pub lens: Option<([f64; 4], nalgebra::Matrix4<f64>)>,
+    /// Lens offsets from the base camera and their covariance, when the lens was free.
+    pub lens: Option<(Vector4<f64>, Matrix4<f64>)>,
+}
+
+/// What one frame says about the lens at a pose, the lens held at the base camera.
+#[derive(Debug, Clone, Copy)]
+pub struct LensEvidence {
+    /// Lens information with the pose marginalised out (unscaled).
+    pub information: Matrix4<f64>,
+    /// Gradient of half the chi-square with respect to the lens offsets (pose out).
+    pub gradient: Vector4<f64>,
+    /// d(pose increment) / d(lens offsets): how the fitted pose follows the lens.
+    pub sensitivity: Matrix6x4<f64>,
+    pub chi2: f64,
+    pub dof: usize,
 }
 
 /// The fit's inputs.
@@ -80,9 +78,10 @@ pub struct Problem<'a> {
     pub windows: &'a [WindowPhase],
     /// Absolute measured phase of each window (predicted + residual + 2 pi n), rad.
     pub measured: &'a [f64],
-    pub lens: LensFreedom,
+    /// `None`: the lens is held at the base camera; otherwise free under this prior.
+    pub lens: Option<LensPrior>,
     /// True when `base_camera` is the camera the windows' rays were computed with, so
-    /// those rays can be used as they are (the lens being fixed).
+    /// those rays can be used as they are while the lens is held.
     pub table_rays: bool,
 }
 
@@ -90,39 +89,25 @@ pub struct Problem<'a> {
 struct State {
     position: Vector3<f64>,
     rotation: UnitQuaternion<f64>,
-    /// relative focal, centre u, centre v (px), k1: offsets from the base camera.
-    lens: [f64; 4],
+    lens: Vector4<f64>,
 }
 
 impl Problem<'_> {
-    fn camera_of(&self, lens: &[f64; 4]) -> Option<Camera> {
-        if !self.lens.free {
-            return Some(self.base_camera.clone());
-        }
-        let c = self.base_camera;
-        let (fx, fy) = c.focal();
-        let (cu, cv) = c.principal_point();
-        let d = c.distortion();
-        let s = 1.0 + lens[0];
-        c.with_intrinsics(
-            (fx * s, fy * s),
-            (cu + lens[1], cv + lens[2]),
-            Distortion {
-                k1: d.k1 + lens[3],
-                ..d
-            },
-        )
-        .ok()
-    }
-
-    /// Residuals at a state; `None` if the state is unphysical (behind the camera...).
-    fn residuals(&self, s: &State, with_jacobian: bool) -> Option<(DVector<f64>, DMatrix<f64>)> {
-        let np = 6 + self.lens.count();
-        let prior = if self.lens.free { 4 } else { 0 };
-        let m = 2 * self.lights.len() + self.windows.len() + prior;
+    /// Residuals at a state, with the Jacobian when `cols` is 6 (pose) or 10 (pose and
+    /// lens); prior rows when `prior`. `None` if the state is unphysical.
+    fn evaluate(
+        &self,
+        s: &State,
+        cols: usize,
+        prior: bool,
+    ) -> Option<(DVector<f64>, DMatrix<f64>)> {
+        let lens_cols = cols == 10;
+        let extra = if prior { 4 } else { 0 };
+        let m = 2 * self.lights.len() + self.windows.len() + extra;
         let mut r = DVector::zeros(m);
-        let mut j = DMatrix::zeros(if with_jacobian { m } else { 0 }, np);
-        let cam = self.camera_of(&s.lens)?;
+        let mut j = DMatrix::zeros(if cols > 0 { m } else { 0 }, cols);
+        let cam = with_offsets(self.base_camera, &s.lens)?;
+        let scale = 1.0 + s.lens[0];
         let rot = s.rotation.to_rotation_matrix();
         let rt = rot.inverse();
         let mut row = 0;
@@ -131,11 +116,11 @@ impl Problem<'_> {
             if p.z <= 1e-6 {
                 return None;
             }
-            let px = cam.project(&p)?;
+            let n = Vector2::new(p.x / p.z, p.y / p.z);
+            let px = cam.normalized_to_pixel(n);
             r[row] = (px.x - l.pixel.x) / l.sigma;
             r[row + 1] = (px.y - l.pixel.y) / l.sigma;
-            if with_jacobian {
-                let n = Vector2::new(p.x / p.z, p.y / p.z);
+            if cols > 0 {
                 let jp = cam.pixel_jacobian(n)
                     * nalgebra::Matrix2x3::new(
                         1.0 / p.z,
@@ -147,77 +132,83 @@ impl Problem<'_> {
                     );
                 let dpos = jp * (-rt.matrix());
                 let drot = jp * p.cross_matrix();
-                for k in 0..3 {
-                    for i in 0..2 {
+                for i in 0..2 {
+                    for k in 0..3 {
                         j[(row + i, k)] = dpos[(i, k)] / l.sigma;
                         j[(row + i, 3 + k)] = drot[(i, k)] / l.sigma;
+                    }
+                }
+                if lens_cols {
+                    let dl = pixel_derivative(&cam, scale, n, px);
+                    for i in 0..2 {
+                        for k in 0..4 {
+                            j[(row + i, 6 + k)] = dl[(i, k)] / l.sigma;
+                        }
                     }
                 }
             }
             row += 2;
         }
+        let moved = s.lens != Vector4::zeros() || !self.table_rays;
         for (w, meas) in self.windows.iter().zip(self.measured) {
-            let n = if self.lens.free || !self.table_rays {
+            let n = if moved {
                 cam.pixel_to_normalized(w.pixel)
             } else {
                 w.ray
             };
             let nn = Vector3::new(n.x, n.y, 1.0);
-            let ray = rot * nn;
-            let strip = &self.strips[w.strip];
-            let (phi, grad) = strip.phase_and_gradient(&ray)?;
+            let (phi, grad) = self.strips[w.strip].phase_and_gradient(&(rot * nn))?;
             r[row] = (phi - meas) / w.sigma;
-            if with_jacobian {
+            if cols > 0 {
                 let a = rt * grad;
                 let drot = nn.cross(&a);
                 for k in 0..3 {
                     j[(row, 3 + k)] = drot[k] / w.sigma;
                 }
+                if lens_cols {
+                    let dn = ray_derivative(&cam, scale, n)?;
+                    let dl = Vector2::new(a.x, a.y).transpose() * dn;
+                    for k in 0..4 {
+                        j[(row, 6 + k)] = dl[k] / w.sigma;
+                    }
+                }
             }
             row += 1;
         }
-        if self.lens.free {
-            let f = &self.lens;
-            let sig = [
-                f.sigma_focal,
-                f.sigma_centre_px,
-                f.sigma_centre_px,
-                f.sigma_k1,
-            ];
+        if let (true, Some(p)) = (prior, &self.lens) {
+            // r = U (x - mean) with U^T U the information: |r|^2 is the prior's chi-square.
+            let u = p.information.cholesky()?.l().transpose();
+            let rp = u * (s.lens - p.mean);
             for k in 0..4 {
-                r[row + k] = s.lens[k] / sig[k];
-                if with_jacobian {
-                    j[(row + k, 6 + k)] = 1.0 / sig[k];
-                }
-            }
-        }
-        if with_jacobian && self.lens.free {
-            // Lens columns by central differences (lights and windows only).
-            let steps = [1e-6, 1e-3, 1e-3, 1e-6];
-            for k in 0..4 {
-                let mut a = *s;
-                let mut b = *s;
-                a.lens[k] += steps[k];
-                b.lens[k] -= steps[k];
-                let ra = self.residuals(&a, false)?.0;
-                let rb = self.residuals(&b, false)?.0;
-                for i in 0..m - prior {
-                    j[(i, 6 + k)] = (ra[i] - rb[i]) / (2.0 * steps[k]);
+                r[row + k] = rp[k];
+                if lens_cols {
+                    for c in 0..4 {
+                        j[(row + k, 6 + c)] = u[(k, c)];
+                    }
                 }
             }
         }
         Some((r, j))
     }
 
-    /// Levenberg-Marquardt from `start`.
+    fn cols(&self) -> usize {
+        if self.lens.is_some() {
+            10
+        } else {
+            6
+        }
+    }
+
+    /// Levenberg-Marquardt from `start` (the lens from the prior's mean).
     pub fn solve(&self, start: &Pose, max_iterations: usize) -> Option<FitResult> {
-        let np = 6 + self.lens.count();
+        let np = self.cols();
+        let prior = self.lens.is_some();
         let mut s = State {
             position: start.position,
             rotation: start.rotation,
-            lens: [0.0; 4],
+            lens: self.lens.map(|p| p.mean).unwrap_or_else(Vector4::zeros),
         };
-        let (mut r, mut j) = self.residuals(&s, true)?;
+        let (mut r, mut j) = self.evaluate(&s, np, prior)?;
         let mut cost = r.norm_squared();
         let mut lambda = 1e-4;
         let mut iterations = 0;
@@ -239,7 +230,7 @@ impl Problem<'_> {
                 };
                 let step = -chol.solve(&g);
                 let trial = apply(&s, &step);
-                if let Some((r2, j2)) = self.residuals(&trial, true) {
+                if let Some((r2, j2)) = self.evaluate(&trial, np, prior) {
                     let c2 = r2.norm_squared();
                     if c2 <= cost {
                         small = step.rows(0, 3).norm() < 1e-8 && step.rows(3, 3).norm() < 1e-9;
@@ -260,34 +251,49 @@ impl Problem<'_> {
             }
         }
         let dof = r.len().saturating_sub(np).max(1);
-        let jt = j.transpose();
-        let h = &jt * &j;
-        let cov_full = h.try_inverse()?;
+        let h = j.transpose() * &j;
+        let cov_full = h.clone().try_inverse()?;
         let scale = (cost / dof as f64).max(1.0);
-        let mut covariance = nalgebra::Matrix6::zeros();
-        for a in 0..6 {
-            for b in 0..6 {
-                covariance[(a, b)] = cov_full[(a, b)] * scale;
-            }
-        }
-        let lens = self.lens.free.then(|| {
-            let mut c = nalgebra::Matrix4::zeros();
-            for a in 0..4 {
-                for b in 0..4 {
-                    c[(a, b)] = cov_full[(6 + a, 6 + b)] * scale;
-                }
-            }
-            (s.lens, c)
-        });
+        let covariance: Matrix6<f64> = cov_full.fixed_view::<6, 6>(0, 0) * scale;
+        let conditional = h.fixed_view::<6, 6>(0, 0).into_owned().try_inverse()? * scale;
+        let lens = prior.then(|| (s.lens, cov_full.fixed_view::<4, 4>(6, 6) * scale));
+        let data_rows = r.len() - if prior { 4 } else { 0 };
         Some(FitResult {
             lens,
             pose: Pose::new(s.position, s.rotation),
-            camera: self.camera_of(&s.lens)?,
+            camera: with_offsets(self.base_camera, &s.lens)?,
             chi2: cost,
             dof,
             covariance,
-            residuals: r.iter().copied().collect(),
+            conditional,
+            residuals: r.iter().take(data_rows).copied().collect(),
             iterations,
+        })
+    }
+
+    /// The lens evidence of this frame at `pose`, the lens held at the base camera.
+    pub fn lens_evidence(&self, pose: &Pose) -> Option<LensEvidence> {
+        let s = State {
+            position: pose.position,
+            rotation: pose.rotation,
+            lens: Vector4::zeros(),
+        };
+        let (r, j) = self.evaluate(&s, 10, false)?;
+        let h = j.transpose() * &j;
+        let g = j.transpose() * &r;
+        let hpp: Matrix6<f64> = h.fixed_view::<6, 6>(0, 0).into_owned();
+        let hpl: Matrix6x4<f64> = h.fixed_view::<6, 4>(0, 6).into_owned();
+        let hll: Matrix4<f64> = h.fixed_view::<4, 4>(6, 6).into_owned();
+        let gp: nalgebra::Vector6<f64> = g.fixed_rows::<6>(0).into_owned();
+        let gl: Vector4<f64> = g.fixed_rows::<4>(6).into_owned();
+        let chol = hpp.cholesky()?;
+        let x = chol.solve(&hpl);
+        Some(LensEvidence {
+            information: hll - hpl.transpose() * x,
+            gradient: gl - x.transpose() * gp,
+            sensitivity: -x,
+            chi2: r.norm_squared(),
+            dof: r.len().saturating_sub(6).max(1),
         })
     }
 }
@@ -306,7 +312,7 @@ fn apply(s: &State, step: &DVector<f64>) -> State {
 }
 
 /// One-sigma roll, pitch, yaw from a covariance of the rotation increment.
-pub fn attitude_sigma(pose: &Pose, covariance: &nalgebra::Matrix6<f64>) -> [f64; 3] {
+pub fn attitude_sigma(pose: &Pose, covariance: &Matrix6<f64>) -> [f64; 3] {
     let base = pose.rpy();
     let base = [base.0, base.1, base.2];
     let mut jac = Matrix3::zeros();
@@ -332,4 +338,117 @@ pub fn attitude_sigma(pose: &Pose, covariance: &nalgebra::Matrix6<f64>) -> [f64;
 /// Wraps an angle to (-pi, pi].
 pub fn wrap(a: f64) -> f64 {
     a - TAU * ((a + std::f64::consts::PI) / TAU).floor()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::lens::LensSigma;
+    use super::*;
+    use crate::target::Target;
+
+    /// Lights and window phases exactly as a camera `true_offsets` away from the file
+    /// sees them from `pose`, expressed in the file camera's pixels.
+    fn observe(true_offsets: Vector4<f64>, pose: &Pose) -> (Vec<LightObs>, Vec<WindowPhase>) {
+        let file = Camera::default_eyecam();
+        let cam = with_offsets(&file, &true_offsets).unwrap();
+        let target = Target::default_thesis();
+        let lights = target
+            .light_positions()
+            .iter()
+            .map(|p| {
+                let t = Vector3::new(p.x, p.y, 0.0);
+                LightObs {
+                    target: t,
+                    pixel: cam.project(&pose.target_to_camera(&t)).unwrap(),
+                    sigma: 0.05,
+                }
+            })
+            .collect();
+        let mut windows = Vec::new();
+        for (i, s) in StripModel::of_target(&target).iter().enumerate() {
+            for k in 0..8 {
+                let along = s.start + (s.end - s.start) * (k as f64 + 0.5) / 8.0;
+                let q = s.point(along, 0.5 * (s.band[0] + s.band[1]));
+                let px = cam
+                    .project(&pose.target_to_camera(&Vector3::new(q.x, q.y, 0.0)))
+                    .unwrap();
+                let n = cam.pixel_to_normalized(px);
+                let phase = s
+                    .phase(&(pose.rotation * Vector3::new(n.x, n.y, 1.0)))
+                    .unwrap();
+                windows.push(WindowPhase {
+                    strip: i,
+                    ray: file.pixel_to_normalized(px),
+                    pixel: px,
+                    predicted: phase,
+                    residual: 0.0,
+                    sigma: 0.02,
+                    amplitude: 500.0,
+                    count: 100,
+                    along,
+                    leak: 0.0,
+                });
+            }
+        }
+        (lights, windows)
+    }
+
+    #[test]
+    fn a_lens_off_by_a_percent_is_recovered_and_its_evidence_points_at_it() {
+        let truth = Pose::from_rpy(Vector3::new(0.1, 0.13, 0.42), 0.06, -0.04, 0.2);
+        let offsets = Vector4::new(-0.0099, -3.5, 2.4, 0.0028);
+        let (lights, windows) = observe(offsets, &truth);
+        let file = Camera::default_eyecam();
+        let strips = StripModel::of_target(&Target::default_thesis());
+        let measured: Vec<f64> = windows.iter().map(|w| w.predicted).collect();
+        let tolerance = LensSigma {
+            focal: 0.02,
+            centre_px: 8.0,
+            k1: 0.01,
+        };
+        let mut problem = Problem {
+            base_camera: &file,
+            strips: &strips,
+            lights: &lights,
+            windows: &windows,
+            measured: &measured,
+            lens: None,
+            table_rays: true,
+        };
+        let start = Pose::from_rpy(Vector3::new(0.101, 0.129, 0.424), 0.062, -0.041, 0.2);
+        // Held to the file, the fit is millimetres off and its residuals show it.
+        let held = problem.solve(&start, 30).unwrap();
+        assert!((held.pose.position - truth.position).norm() > 1e-3);
+        assert!(held.chi2 > 100.0, "{}", held.chi2);
+        // The frame's lens evidence, one Gauss-Newton step from the file, points at
+        // the true lens.
+        let ev = problem.lens_evidence(&held.pose).unwrap();
+        let step = -(ev.information + tolerance.information())
+            .cholesky()
+            .unwrap()
+            .solve(&ev.gradient);
+        let tol = [2e-4, 0.3, 0.3, 3e-4];
+        for k in 0..4 {
+            assert!((step[k] - offsets[k]).abs() < 3.0 * tol[k], "{k}: {step}");
+        }
+        // Freed under the tolerance, the fit finds the lens and the pose.
+        problem.lens = Some(LensPrior {
+            mean: Vector4::zeros(),
+            information: tolerance.information(),
+        });
+        let free = problem.solve(&held.pose, 30).unwrap();
+        let (found, _) = free.lens.unwrap();
+        for k in 0..4 {
+            assert!((found[k] - offsets[k]).abs() < tol[k], "{k}: {found}");
+        }
+        let dp = (free.pose.position - truth.position).norm();
+        assert!(dp < 5e-5, "{dp}");
+        // The principal point trades with the attitude: angles as good as it is found.
+        assert!(
+            free.pose.angle_to(&truth) < 5e-4,
+            "{}",
+            free.pose.angle_to(&truth)
+        );
+        assert!(free.chi2 < 1.0, "{}", free.chi2);
+    }
 }

@@ -161,6 +161,7 @@ mod tests {
             amplitude: 100.0,
             count: 50,
             along: 0.0,
+            leak: 0.0,
         }
     }
 

@@ -6,20 +6,27 @@
 //! the phases of several windows along each of the four strips ([`demod`]), demodulated
 //! against the phase the current pose predicts. The 2 pi integers are derived on every
 //! frame from the target alone, coarse to fine, and cross-checked ([`integers`]); a
-//! reference pose, when one is given, only seeds (re-)acquisition.
+//! reference pose, when one is given, only seeds (re-)acquisition. The camera file is
+//! tested against every frame and the lens learnt over frames ([`learn`]).
 //!
-//! Submodules: [`model`] phase of a ray; [`rays`] per-camera ray table; [`footprint`]
-//! a strip's pixels; [`demod`] window phases; [`fit`] the joint LM; [`integers`] the
-//! ladder; [`solver`] the per-frame sequence and the acquisition state.
+//! Submodules: [`alias`] where the rulings fold after sampling; [`model`] phase of a ray; [`rays`] per-camera ray table; [`footprint`]
+//! a strip's pixels; [`demod`] window phases; [`lens`] lens offsets as fit parameters;
+//! [`fit`] the joint LM; [`learn`] the lens belief; [`integers`] the ladder; [`quality`]
+//! the checks and gates a fit passes; [`solver`] the per-frame sequence and the
+//! acquisition state.
 
 // `!(x > limit)` is how this code rejects NaN along with out-of-range values, on purpose.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod alias;
 pub mod demod;
 pub mod fit;
 pub mod footprint;
 pub mod integers;
+pub mod learn;
+pub mod lens;
 pub mod model;
+pub mod quality;
 pub mod rays;
 pub mod solver;
 

@@ -47,12 +47,31 @@ impl RayTable {
         let cols = camera.width() as usize / block;
         let rows = camera.height() as usize / block;
         let half = (block as f64 - 1.0) / 2.0;
+        let (fx, fy) = camera.focal();
+        let (cu, cv) = camera.principal_point();
+        let dist = camera.distortion();
         let mut rays = Vec::with_capacity(cols * rows);
         for by in 0..rows {
+            // Newton on the distortion from the neighbouring block's ray: one or two
+            // steps instead of a cold start (the table is rebuilt when the lens is
+            // learnt, on the frame path).
+            let mut n: Option<Vector2<f64>> = None;
             for bx in 0..cols {
                 let px = Point2::new((bx * block) as f64 + half, (by * block) as f64 + half);
-                let n = camera.pixel_to_normalized(px);
-                rays.push([n.x as f32, n.y as f32]);
+                let target = Vector2::new((px.x - cu) / fx, (px.y - cv) / fy);
+                let warm = n.and_then(|mut m| {
+                    for _ in 0..8 {
+                        let err = dist.apply(m) - target;
+                        if err.norm_squared() < 1e-26 {
+                            return Some(m);
+                        }
+                        m -= dist.jacobian(m).try_inverse()? * err;
+                    }
+                    None
+                });
+                let ray = warm.unwrap_or_else(|| camera.pixel_to_normalized(px));
+                n = ray.iter().all(|v| v.is_finite()).then_some(ray);
+                rays.push([ray.x as f32, ray.y as f32]);
             }
         }
         RayTable {

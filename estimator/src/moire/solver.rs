@@ -1,26 +1,35 @@
 //! [`MoireSolver`]: the per-frame sequence of the `moire` method and its state.
 //!
 //! Per frame: coarse windows against the seed pose (the lights' pose, or the reference
-//! on a seeded acquisition) -> fit lights + coarse -> fine windows against that pose ->
-//! fit lights + coarse + fine (optionally: demodulate every strip again at the refined
-//! pose and fit once more; measured on the samples it changes nothing above 0.02 mm
-//! and doubles the pixel work, so it is off by default) -> integer and quality checks. The integers are derived afresh on every
-//! frame, so a re-acquisition after a blackout is no special path: the first fix after
-//! frames without one is flagged `reacquired`, and later frames whose phases moved
-//! less than pi since the previous fix (so frame-to-frame unwrapping agrees with the
-//! ladder) are `Tracked`.
+//! on a seeded acquisition) -> fit lights + coarse -> fine windows against that pose
+//! (the rulings' folded terms the pose predicts removed, each window's sigma taking
+//! what they can still do, in full since it is common to the strip's windows, and
+//! what the windows' amplitudes say they carry besides the moire) -> fit lights + coarse + fine with the lens in use held -> the lens test:
+//! does this frame alone contradict the lens in use by more than its noise
+//! ([`super::learn`])? If so, the pose comes from a fit that frees the lens under all
+//! that was learnt of it, and its uncertainty includes the lens's -> the lights' noise
+//! as that fit sees it (refit if they scatter twice what the light stage claimed) ->
+//! integer, residual and uncertainty checks ([`super::quality`]) -> the frame's lens
+//! evidence joins the belief. The integers are derived afresh
+//! on every frame, so a re-acquisition after a blackout is no special path: the first
+//! fix after frames without one is flagged `reacquired`, and later frames whose phases
+//! moved less than pi since the previous fix (so frame-to-frame unwrapping agrees with
+//! the ladder) are `Tracked`.
 
-use super::demod::{demodulate, DemodSettings, WindowPhase};
-use super::fit::{attitude_sigma, FitResult, LensFreedom, LightObs, Problem};
+use super::demod::{demodulate, widen_for_contamination, DemodSettings, WindowPhase};
+use super::fit::{FitResult, LensEvidence, LightObs, Problem};
 use super::integers::check_strip;
+use super::learn::{evidence, LensBelief, LensConfig};
+use super::lens::LensPrior;
 use super::model::StripModel;
+use super::quality::{check_final, gate, light_noise, LIGHT_DISAGREEMENT};
 use super::rays::RayTable;
 use crate::camera::Camera;
-use crate::estimate::{Estimate, Fix, IntegerSource, Reason, Uncertainty};
+use crate::estimate::{Estimate, Fix, IntegerSource, Reason};
 use crate::observation::Observation;
 use crate::pose::Pose;
 use crate::target::{Pitch, Target};
-use nalgebra::Vector3;
+use nalgebra::{Matrix6, Vector3};
 
 /// Thresholds and options of the solver.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,16 +42,14 @@ pub struct MoireConfig {
     pub light_sigma_floor_px: f64,
     /// Floor of a window's phase noise, rad.
     pub phase_sigma_floor: f64,
-    /// Demodulate every strip once more at the refined pose before the final fit.
-    pub redemodulate: bool,
-    /// Fit the raw rulings as nuisance terms in every window (see `DemodSettings`).
+    /// Fit and remove the rulings' predicted folded terms, one amplitude per term and
+    /// strip (`DemodSettings::nuisance`); off, their predicted leakage is only
+    /// accounted for in the windows' sigmas.
     pub fit_rulings: bool,
-    /// Lens learning: a lens-free fit after each good frame (with this weak prior)
-    /// accumulates evidence on the camera file; `free = false` disables it.
-    pub lens: LensFreedom,
-    /// Accumulated evidence (chi-square, 4 dof) against the lens in use above which the
-    /// learnt lens replaces it.
-    pub lens_adopt_chi2: f64,
+    /// Weight of the predicted ruling leakage in a window's phase sigma (0: ignored).
+    pub leak_scale: f64,
+    /// How the camera file is trusted, tested and learnt from the frames.
+    pub lens: LensConfig,
     /// Largest fine-strip mean residual against the lights + coarse prediction, rad.
     pub fine_limit: f64,
     /// Largest coarse-strip mean residual against the seed's prediction, rad.
@@ -51,10 +58,14 @@ pub struct MoireConfig {
     pub max_lights_rms_px: f64,
     /// Largest mean squared normalised residual of a strip in the final fit.
     pub max_strip_chi2: f64,
-    /// Largest one-sigma position (m) and roll/pitch, yaw (rad) given as a fix.
+    /// Largest one-sigma position (m) given as a fix, the lens's uncertainty included.
     pub max_sigma_position: f64,
+    /// Largest one-sigma roll/pitch and yaw (rad) the frame's own fringes allow.
     pub max_sigma_tilt: f64,
     pub max_sigma_yaw: f64,
+    /// Largest one-sigma angle (rad) with the lens's uncertainty included (a principal
+    /// point a pixel or two off tilts the camera frame by a tenth of a degree).
+    pub max_sigma_angle_lens: f64,
     /// Frames further apart than this are not tracked, ns.
     pub track_gap_ns: u64,
 }
@@ -66,15 +77,9 @@ impl Default for MoireConfig {
             margin: 0.001,
             light_sigma_floor_px: 0.03,
             phase_sigma_floor: 0.005,
-            lens: LensFreedom {
-                free: true,
-                sigma_focal: 0.02,
-                sigma_centre_px: 8.0,
-                sigma_k1: 0.01,
-            },
-            lens_adopt_chi2: 30.0,
-            redemodulate: false,
-            fit_rulings: false,
+            lens: LensConfig::default(),
+            fit_rulings: true,
+            leak_scale: 1.0,
             fine_limit: 2.0,
             coarse_limit: 1.2,
             max_lights_rms_px: 1.0,
@@ -82,22 +87,20 @@ impl Default for MoireConfig {
             max_sigma_position: 0.25e-3,
             max_sigma_tilt: 0.015f64.to_radians(),
             max_sigma_yaw: 0.025f64.to_radians(),
+            max_sigma_angle_lens: 0.15f64.to_radians(),
             track_gap_ns: 250_000_000,
         }
     }
 }
 
-/// Evidence on the lens accumulated over frames (information form, offsets from the
-/// camera file: relative focal, principal point u, v in px, k1).
-#[derive(Debug, Clone, Copy, Default)]
-struct LensLearner {
-    information: nalgebra::Matrix4<f64>,
-    eta: nalgebra::Vector4<f64>,
-    frames: usize,
-    /// Sum of each frame's estimate's squared norm in its own information metric.
-    sum_sq: f64,
-    /// Offsets of the lens in use.
-    in_use: nalgebra::Vector4<f64>,
+/// The fit a frame's pose comes from, with what the lens test found.
+struct Final {
+    fit: FitResult,
+    /// Pose covariance with the lens's uncertainty included.
+    total: Matrix6<f64>,
+    contradiction: f64,
+    freed: bool,
+    evidence: Option<(LensEvidence, f64)>,
 }
 
 /// What the last successful frame left for the next one.
@@ -112,26 +115,33 @@ struct Track {
 #[derive(Debug, Clone, Default)]
 pub struct FrameReport {
     pub windows: Vec<WindowPhase>,
+    /// The fit the frame's pose came from (lens held, or freed by the lens test).
     pub fit: Option<FitResult>,
+    /// Chi-square the frame gains by freeing the lens (the lens test's statistic).
+    pub lens_contradiction: f64,
+    /// True when the lens test freed the lens for this frame.
+    pub lens_freed: bool,
 }
 
 /// The exact joint fit of lights and fringes (see the module docs).
 pub struct MoireSolver {
-    /// The camera file's camera (the ray table's).
+    /// The camera file's camera.
     camera: Camera,
-    /// The lens in use: the file's, until enough evidence says otherwise.
-    working: Camera,
-    learner: LensLearner,
+    /// The lens in use and what was learnt of it; the ray table is the working lens's.
+    lens: LensBelief,
     target: Target,
     strips: Vec<StripModel>,
     table: RayTable,
+    /// The lens the ray table was built for (the working lens, to within a fraction
+    /// of a pixel: the table is rebuilt when the learnt lens moves further).
+    table_camera: Camera,
     config: MoireConfig,
     track: Option<Track>,
     /// True when the previous frame gave no fix (or there was none yet).
     lost: bool,
     report: FrameReport,
-    /// Frames that reached the final fit (paces lens learning).
-    frames_seen: u64,
+    /// The camera the last fix was made with.
+    fix_camera: Camera,
 }
 
 impl MoireSolver {
@@ -143,8 +153,9 @@ impl MoireSolver {
         let strips = StripModel::of_target(&target);
         let table = RayTable::for_strips(&camera, &strips);
         MoireSolver {
-            working: camera.clone(),
-            learner: LensLearner::default(),
+            lens: LensBelief::new(camera.clone(), config.lens),
+            fix_camera: camera.clone(),
+            table_camera: camera.clone(),
             camera,
             target,
             strips,
@@ -153,10 +164,10 @@ impl MoireSolver {
             track: None,
             lost: true,
             report: FrameReport::default(),
-            frames_seen: 0,
         }
     }
 
+    /// The camera file's camera.
     pub fn camera(&self) -> &Camera {
         &self.camera
     }
@@ -169,6 +180,19 @@ impl MoireSolver {
     /// The measurements of the last solved frame.
     pub fn report(&self) -> &FrameReport {
         &self.report
+    }
+    /// The lens in use (the camera file's unless the solver learnt a better one).
+    pub fn working_camera(&self) -> &Camera {
+        self.lens.working()
+    }
+    /// The lens belief (in use, trust, evidence).
+    pub fn lens(&self) -> &LensBelief {
+        &self.lens
+    }
+    /// The camera the last fix was made with: where that fix puts the lights in the
+    /// image is to be checked with this lens, not the file's.
+    pub fn fix_camera(&self) -> &Camera {
+        &self.fix_camera
     }
 
     /// The light stage found no target: the next fix is a re-acquisition.
@@ -227,16 +251,21 @@ impl MoireSolver {
         let settings = DemodSettings {
             margin,
             second_harmonic: true,
-            rulings: self.config.fit_rulings,
+            nuisance: self.config.fit_rulings,
         };
+        let cam = &self.table_camera;
         let mut out = Vec::new();
         for (i, s) in self.strips.iter().enumerate() {
             if pitch.is_none_or(|p| p == s.pitch) {
-                let mut ws =
-                    demodulate(&obs.image, &self.table, &self.camera, pose, i, s, &settings);
+                let mut ws = demodulate(&obs.image, &self.table, cam, pose, i, s, &settings);
+                let n = ws.len();
                 for w in &mut ws {
-                    w.sigma = w.sigma.max(self.config.phase_sigma_floor);
+                    // The window's own noise, and what the rulings' folded terms the
+                    // pose predicts there can do to it (`super::alias`).
+                    let own = w.sigma.max(self.config.phase_sigma_floor);
+                    w.sigma = own.hypot(self.config.leak_scale * w.leak * (n as f64).sqrt());
                 }
+                widen_for_contamination(&mut ws);
                 out.extend(ws);
             }
         }
@@ -245,8 +274,27 @@ impl MoireSolver {
 
     /// Margin for a refined pose: the configured one plus most of a block's footprint.
     fn refined_margin(&self, pose: &Pose) -> f64 {
-        let footprint = pose.position.z * self.table.block() as f64 / self.camera.focal().0;
+        let f = self.lens.working().focal().0;
+        let footprint = pose.position.z * self.table.block() as f64 / f;
         self.config.margin + 0.75 * footprint
+    }
+
+    fn problem<'a>(
+        &'a self,
+        lights: &'a [LightObs],
+        windows: &'a [WindowPhase],
+        measured: &'a [f64],
+        lens: Option<LensPrior>,
+    ) -> Problem<'a> {
+        Problem {
+            table_rays: self.table_camera == *self.lens.working(),
+            base_camera: self.lens.working(),
+            strips: &self.strips,
+            lights,
+            windows,
+            measured,
+            lens,
+        }
     }
 
     fn fit(
@@ -254,23 +302,38 @@ impl MoireSolver {
         lights: &[LightObs],
         windows: &[WindowPhase],
         start: &Pose,
-        lens: LensFreedom,
+        lens: Option<LensPrior>,
     ) -> Result<FitResult, Reason> {
-        let measured: Vec<f64> = windows.iter().map(|w| w.predicted + w.residual).collect();
-        let problem = Problem {
-            table_rays: self.working == self.camera,
-            base_camera: &self.working,
-            strips: &self.strips,
-            lights,
-            windows,
-            measured: &measured,
-            lens,
-        };
-        let fit = problem.solve(start, 20).ok_or(Reason::FitFailed)?;
+        let measured = measured(windows);
+        let fit = self
+            .problem(lights, windows, &measured, lens)
+            .solve(start, 20)
+            .ok_or(Reason::FitFailed)?;
         if !fit.pose.is_finite() || fit.pose.position.z <= 0.0 {
             return Err(Reason::FitFailed);
         }
         Ok(fit)
+    }
+
+    fn light_obs(&self, obs: &Observation) -> Vec<LightObs> {
+        // The light stage's RMS residual (through the camera file), floored; checked
+        // again after the joint fit, once the lens is settled (`light_noise`).
+        let floor = self.config.light_sigma_floor_px;
+        let sigma = if obs.lights_rms_px.is_finite() {
+            obs.lights_rms_px.max(floor)
+        } else {
+            floor
+        };
+        self.target
+            .light_positions()
+            .iter()
+            .zip(&obs.lights)
+            .map(|(t, px)| LightObs {
+                target: Vector3::new(t.x, t.y, 0.0),
+                pixel: *px,
+                sigma,
+            })
+            .collect()
     }
 
     fn solve_frame(
@@ -293,22 +356,7 @@ impl MoireSolver {
         if !seed.is_finite() || !(seed.position.z > 0.02) {
             return Err(Reason::FitFailed);
         }
-        let sigma = if obs.lights_rms_px.is_finite() {
-            obs.lights_rms_px.max(self.config.light_sigma_floor_px)
-        } else {
-            self.config.light_sigma_floor_px
-        };
-        let lights: Vec<LightObs> = self
-            .target
-            .light_positions()
-            .iter()
-            .zip(&obs.lights)
-            .map(|(t, px)| LightObs {
-                target: Vector3::new(t.x, t.y, 0.0),
-                pixel: *px,
-                sigma,
-            })
-            .collect();
+        let mut lights = self.light_obs(obs);
         let has_coarse = self.strips.iter().any(|s| s.pitch == Pitch::Coarse);
         // 1. Coarse integers against the seed, then lights + coarse.
         let mut pose = seed;
@@ -331,7 +379,7 @@ impl MoireSolver {
                     ..*l
                 })
                 .collect();
-            pose = self.fit(&loose, &windows, &seed, LensFreedom::FIXED)?.pose;
+            pose = self.fit(&loose, &windows, &seed, None)?.pose;
         }
         // 2. Fine integers against the lights + coarse pose.
         let margin = self.refined_margin(&pose);
@@ -342,53 +390,47 @@ impl MoireSolver {
             }
         }
         windows.extend(fine);
-        let mut fit = self.fit(&lights, &windows, &pose, LensFreedom::FIXED)?;
-        // 3. Optionally every strip again at the refined pose (its residuals are then
-        // small, which removes the last second-order linearisation error).
-        if self.config.redemodulate {
-            pose = fit.pose;
-            let margin = self.refined_margin(&pose);
-            windows = self.demod_all(obs, &pose, None, margin);
-            for i in 0..self.strips.len() {
-                check_strip(&mut windows, i, self.config.fine_limit, 0.6)?;
-            }
-            fit = self.fit(&lights, &windows, &pose, LensFreedom::FIXED)?;
+        // 3. The joint fit with the lens in use, and the lens test; then the lights'
+        // noise from that fit's own residuals (the lens settled), refitting if the
+        // lights prove noisier than the light stage's fit said.
+        let mut fin = self.final_fit(&lights, &windows, &pose)?;
+        // Lights scattering well beyond what the light stage claimed (snow on a light,
+        // a blob beside one): their noise is what the joint fit shows, refit with it.
+        let noise = light_noise(&fin.fit, &lights);
+        if noise > LIGHT_DISAGREEMENT * lights[0].sigma {
+            let noisy: Vec<LightObs> = lights
+                .iter()
+                .map(|l| LightObs { sigma: noise, ..*l })
+                .collect();
+            fin = self.final_fit(&noisy, &windows, &fin.fit.pose)?;
+            lights = noisy;
         }
-        // The integers are settled: what this frame says about the lens is evidence,
-        // whether or not the frame passes the checks with the lens in use.
-        // Learning costs a lens-free fit: every frame at first, then one frame in four.
-        self.frames_seen += 1;
-        if self.config.lens.free && (self.learner.frames < 10 || self.frames_seen.is_multiple_of(4))
-        {
-            if let Ok(free) = self.fit(&lights, &windows, &fit.pose, self.config.lens) {
-                self.learn_lens(&free);
-            }
-        }
-        let checked = self.check_final(&fit, &windows, &lights);
+        let Final {
+            fit,
+            total,
+            contradiction,
+            freed,
+            evidence: lens_ev,
+        } = fin;
+        let checked = check_final(&self.config, &self.strips, &fit, &windows, &lights);
         self.report = FrameReport {
             windows: windows.clone(),
             fit: Some(fit.clone()),
+            lens_contradiction: contradiction,
+            lens_freed: freed,
         };
         checked?;
-        let uncertainty = Uncertainty {
-            position: [
-                fit.covariance[(0, 0)].sqrt(),
-                fit.covariance[(1, 1)].sqrt(),
-                fit.covariance[(2, 2)].sqrt(),
-            ],
-            attitude: attitude_sigma(&fit.pose, &fit.covariance),
-        };
-        let c = &self.config;
-        if uncertainty
-            .position
-            .iter()
-            .any(|s| !(*s <= c.max_sigma_position))
-            || !(uncertainty.attitude[0] <= c.max_sigma_tilt)
-            || !(uncertainty.attitude[1] <= c.max_sigma_tilt)
-            || !(uncertainty.attitude[2] <= c.max_sigma_yaw)
-        {
-            return Err(Reason::WeakFringes);
+        // The integers are settled and the fit is consistent: what this frame says
+        // about the lens is evidence, whether or not its pose is precise enough.
+        if let Some((ev, scale)) = lens_ev {
+            self.lens.add(&ev, scale, &fit.pose);
+            if self.lens.update() && lens_moved(&self.table_camera, self.lens.working()) {
+                self.table = RayTable::for_strips(self.lens.working(), &self.strips);
+                self.table_camera = self.lens.working().clone();
+            }
         }
+        let uncertainty = gate(&self.config, &fit, &total)?;
+        self.fix_camera = fit.camera.clone();
         let mut axis_phase = [0.0; 4];
         let axis = fit.pose.rotation * Vector3::z();
         for (i, s) in self.strips.iter().take(4).enumerate() {
@@ -405,103 +447,65 @@ impl MoireSolver {
         ))
     }
 
-    /// Adds a lens-free fit's lens estimate to the evidence; adopts the learnt lens when
-    /// the evidence against the lens in use is overwhelming.
-    fn learn_lens(&mut self, free: &FitResult) {
-        let Some((offsets, cov)) = free.lens else {
-            return;
-        };
-        let Some(info) = cov.try_inverse() else {
-            return;
-        };
-        // Offsets relative to the file's camera.
-        let from_file = self.learner.in_use + nalgebra::Vector4::from(offsets);
-        self.learner.information += info;
-        self.learner.eta += info * from_file;
-        self.learner.sum_sq += (from_file.transpose() * info * from_file)[(0, 0)];
-        self.learner.frames += 1;
-        let Some(cov_acc) = self.learner.information.try_inverse() else {
-            return;
-        };
-        let estimate = cov_acc * self.learner.eta;
-        // The frames' estimates must agree with each other as their covariances say;
-        // if they scatter more, the evidence is not to be trusted with every later pose.
-        let scatter = self.learner.sum_sq - (estimate.transpose() * self.learner.eta)[(0, 0)];
-        let consistent = scatter <= 3.0 * 4.0 * (self.learner.frames.max(2) - 1) as f64;
-        let d = estimate - self.learner.in_use;
-        let chi2 = (d.transpose() * self.learner.information * d)[(0, 0)];
-        // Adopt only a lens that is both well determined and plausible for a camera
-        // file "slightly off": a wrongly adopted lens would make every later pose wrong.
-        let plausible = estimate[0].abs() < 0.05
-            && estimate[1].abs() < 20.0
-            && estimate[2].abs() < 20.0
-            && estimate[3].abs() < 0.05;
-        let determined = cov_acc[(0, 0)].sqrt() < 3e-4
-            && cov_acc[(1, 1)].sqrt() < 1.5
-            && cov_acc[(2, 2)].sqrt() < 1.5;
-        if self.learner.frames >= 5
-            && plausible
-            && determined
-            && consistent
-            && chi2 > self.config.lens_adopt_chi2
-        {
-            let (fx, fy) = self.camera.focal();
-            let (cu, cv) = self.camera.principal_point();
-            let dist = self.camera.distortion();
-            let s = 1.0 + estimate[0];
-            if let Ok(cam) = self.camera.with_intrinsics(
-                (fx * s, fy * s),
-                (cu + estimate[1], cv + estimate[2]),
-                crate::camera::Distortion {
-                    k1: dist.k1 + estimate[3],
-                    ..dist
-                },
-            ) {
-                self.working = cam;
-                self.learner.in_use = estimate;
-            }
-        }
-    }
-
-    /// The lens in use (the camera file's unless the solver learnt a better one).
-    pub fn working_camera(&self) -> &Camera {
-        &self.working
-    }
-
-    /// The final integer and quality checks on the joint fit.
-    fn check_final(
+    /// The joint fit with the lens in use held, the lens test, and, when this frame
+    /// contradicts the lens in use, the fit that frees it under what is known of it.
+    fn final_fit(
         &self,
-        fit: &FitResult,
-        windows: &[WindowPhase],
         lights: &[LightObs],
-    ) -> Result<(), Reason> {
-        let mut sum = 0.0;
-        for l in lights {
-            let p = fit.pose.target_to_camera(&l.target);
-            let px = fit.camera.project(&p).ok_or(Reason::FitFailed)?;
-            sum += (px - l.pixel).norm_squared();
-        }
-        let rms = (sum / lights.len().max(1) as f64).sqrt();
-        if !(rms <= self.config.max_lights_rms_px) {
-            return Err(Reason::IntegerConflict);
-        }
-        let phase_res = &fit.residuals[2 * lights.len()..];
-        for (i, s) in self.strips.iter().enumerate() {
-            let res: Vec<f64> = windows
-                .iter()
-                .zip(phase_res)
-                .filter(|(w, _)| w.strip == i)
-                .map(|(_, r)| *r)
-                .collect();
-            let needed = if s.pitch == Pitch::Fine { 2 } else { 1 };
-            if res.len() < needed {
-                return Err(Reason::WeakFringes);
-            }
-            let chi2 = res.iter().map(|r| r * r).sum::<f64>() / res.len() as f64;
-            if !(chi2 <= self.config.max_strip_chi2) {
+        windows: &[WindowPhase],
+        start: &Pose,
+    ) -> Result<Final, Reason> {
+        let held = self.fit(lights, windows, start, None)?;
+        let meas = measured(windows);
+        let evidence = evidence(
+            &self.problem(lights, windows, &meas, None),
+            &self.lens,
+            &held.pose,
+        );
+        let contradiction =
+            evidence.map_or(f64::INFINITY, |(ev, s)| self.lens.contradiction(&ev, s));
+        let freed = !(contradiction <= self.config.lens.frame_chi2);
+        let (fit, total) = if freed {
+            // This frame says the lens in use is off: its pose must come from a fit
+            // that frees the lens under what is known of it, uncertainty included.
+            if !self.config.lens.learn {
                 return Err(Reason::IntegerConflict);
             }
-        }
-        Ok(())
+            let prior = self.lens.free_prior().ok_or(Reason::FitFailed)?;
+            let free = self.fit(lights, windows, &held.pose, Some(prior))?;
+            let total = free.covariance;
+            (free, total)
+        } else {
+            // The lens in use agrees with the frame: its pose, with the lens's trust
+            // carried into the uncertainty.
+            let g = evidence.map(|(ev, _)| ev.sensitivity).unwrap_or_default();
+            let total = held.covariance + g * self.lens.in_use_covariance() * g.transpose();
+            (held, total)
+        };
+        Ok(Final {
+            fit,
+            total,
+            contradiction,
+            freed,
+            evidence,
+        })
     }
+}
+
+/// True when two lenses map some part of the image more than half a pixel apart. Below
+/// that the table of one serves the other: the windows are demodulated against a phase
+/// field a few hundredths of a radian off, and the fit takes each window's pixel
+/// through the lens in use.
+fn lens_moved(a: &Camera, b: &Camera) -> bool {
+    let (w, h) = (a.width() as f64 - 1.0, a.height() as f64 - 1.0);
+    let probes = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, h / 2.0)];
+    probes.iter().any(|&(u, v)| {
+        let p = nalgebra::Point2::new(u, v);
+        !((b.normalized_to_pixel(a.pixel_to_normalized(p)) - p).norm() <= 0.5)
+    })
+}
+
+/// The absolute measured phase of each window.
+fn measured(windows: &[WindowPhase]) -> Vec<f64> {
+    windows.iter().map(|w| w.predicted + w.residual).collect()
 }

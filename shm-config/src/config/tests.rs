@@ -37,8 +37,14 @@ fn embedded_default_and_shipped_file_parse() {
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/groundstation.toml");
     let c = SystemConfig::load(&shipped).unwrap();
     // Relative paths are resolved against the file's directory.
-    if let SourceConfig::Replay { dir, .. } = &c.source {
-        assert!(dir.starts_with(shipped.parent().unwrap()));
+    // The shipped default flies a scenario shipped in the repository (nothing
+    // outside it, such as ../shared, is needed).
+    match &c.source {
+        SourceConfig::Synth { scenario, .. } => {
+            assert!(scenario.starts_with(shipped.parent().unwrap()));
+            assert!(scenario.is_file(), "{} missing", scenario.display());
+        }
+        other => panic!("shipped config source is {other:?}"),
     }
     // Round trip through TOML keeps everything.
     let again = SystemConfig::from_toml_str(&c.to_toml_string(), "round trip").unwrap();
@@ -126,4 +132,98 @@ fn wrong_types_are_errors_naming_the_key() {
 fn missing_file_is_a_clear_error() {
     let e = SystemConfig::load(Path::new("/nonexistent/gs.toml")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/gs.toml"));
+}
+
+fn v4l(extra: &str) -> String {
+    format!(
+        "[source]\nkind = \"v4l\"\ndevice = \"/dev/video0\"\nwidth = 640\nheight = 480\n{extra}"
+    )
+}
+
+#[test]
+fn v4l_takes_yuyv_and_mjpg_published_as_rgb8() {
+    for fmt in ["yuyv", "mjpg", "MJPG", "mjpeg", "YUY2"] {
+        let c = SystemConfig::from_toml_str(&v4l(&format!("pixel_format = \"{fmt}\"\n")), "t")
+            .unwrap_or_else(|e| panic!("{fmt}: {e}"));
+        assert!(
+            matches!(c.source, SourceConfig::V4l { ref pixel_format, .. } if pixel_format == fmt)
+        );
+    }
+    // The default is YUYV.
+    let c = SystemConfig::from_toml_str(&v4l(""), "t").unwrap();
+    assert!(
+        matches!(c.source, SourceConfig::V4l { ref pixel_format, .. } if pixel_format == "yuyv")
+    );
+    // 640x480 RGB8 is exactly the default frame size (921600 bytes), whatever the
+    // camera sends; one pixel more does not fit.
+    let e = err_of(&v4l("pixel_format = \"mjpg\"\n").replace("480", "481"));
+    assert!(e.contains("source.width") && e.contains("921600"), "{e}");
+    let e = err_of(&v4l("pixel_format = \"rgb8\"\n"));
+    assert!(
+        e.contains("source.pixel_format") && e.contains("rgb8"),
+        "{e}"
+    );
+    let e = err_of(&v4l("pixel_format = \"yuyv\"\n").replace("640", "639"));
+    assert!(e.contains("source.width") && e.contains("even"), "{e}");
+}
+
+#[test]
+fn synth_names_a_builtin_scenario_or_a_file() {
+    let c = SystemConfig::embedded_default();
+    match &c.source {
+        SourceConfig::Synth {
+            scenario,
+            fps,
+            seed,
+            frames,
+            looping,
+            publish_truth,
+            render_nice,
+        } => {
+            assert_eq!(*render_nice, 10);
+            assert_eq!(builtin_scenario(scenario), Some("descent"));
+            assert_eq!((*fps, *seed, *frames, *looping), (None, None, None, false));
+            assert!(publish_truth);
+        }
+        other => panic!("embedded default source is {other:?}"),
+    }
+    // A built-in name is not a path: resolving leaves it alone; a file is resolved.
+    let mut c2 = c.clone();
+    c2.resolve_paths(Path::new("/somewhere"));
+    assert_eq!(c2, c);
+    let text = "[source]\nkind = \"synth\"\nscenario = \"s/mine.toml\"\nfps = 30.0\nseed = 4\nframes = 10\nloop = true\n";
+    let mut c = SystemConfig::from_toml_str(text, "t").unwrap();
+    c.resolve_paths(Path::new("/cfg"));
+    assert!(matches!(&c.source,
+        SourceConfig::Synth { scenario, fps: Some(f), seed: Some(4), frames: Some(10), looping: true, .. }
+            if scenario == Path::new("/cfg/s/mine.toml") && *f == 30.0));
+    let e = err_of("[source]\nkind = \"synth\"\nscenario = \"desent\"\n");
+    assert!(
+        e.contains("source.scenario") && e.contains("descent"),
+        "{e}"
+    );
+    let e = err_of("[source]\nkind = \"synth\"\nscenario = \"hover\"\nfps = 0.0\n");
+    assert!(e.contains("source.fps"), "{e}");
+    let e = err_of("[source]\nkind = \"synth\"\nscenario = \"hover\"\nrender_nice = 20\n");
+    assert!(e.contains("source.render_nice"), "{e}");
+    let e = err_of("[source]\nkind = \"synth\"\nscenario = \"hover\"\nframes = 0\n");
+    assert!(e.contains("source.frames"), "{e}");
+}
+
+#[test]
+fn mcap_source_defaults() {
+    let c =
+        SystemConfig::from_toml_str("[source]\nkind = \"mcap\"\nfile = \"a.mcap\"\n", "t").unwrap();
+    assert_eq!(
+        c.source,
+        SourceConfig::Mcap {
+            file: "a.mcap".into(),
+            fps: None,
+            looping: false,
+            as_fast_as_possible: false,
+            publish_truth: true
+        }
+    );
+    let e = err_of("[source]\nkind = \"mcap\"\nfile = \"a.mcap\"\nfps = -2.0\n");
+    assert!(e.contains("source.fps"), "{e}");
 }

@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use estimator::{Camera, Estimate, Estimator, EstimatorOptions, Method, Reason, RgbImage, Target};
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use shm_config::bus::{Bus, FrameSubscriber, Ipc, MessageSubscriber};
@@ -42,6 +43,11 @@ pub fn run(
     let bus = Bus::new(prefix, limits, "estimator").context("opening the bus")?;
     let frames = bus.frames()?;
     let frame_sub = bus.frame_subscriber(&frames)?;
+    // Map the data segment of a source that is already up now, not on its first frame.
+    // A source that comes later announces its notifier and wakes the loop below.
+    frame_sub
+        .update_connections()
+        .map_err(|e| anyhow::anyhow!("connecting to the frame source: {e:?}"))?;
     let frame_listener = bus.listener(&bus.event(&bus.names().frames_event)?)?;
     let poses = bus.poses()?;
     let pose_pub = poses
@@ -76,7 +82,8 @@ pub fn run(
         let woke = waitset
             .wait_and_process_once(|id| {
                 if id.has_event_from(&guard) {
-                    // Consume the notifications; the frames themselves are read below.
+                    // Consume the notifications (frames sent, sources arriving or
+                    // leaving); the receive below also connects to a new source.
                     let _ = frame_listener.try_wait(|_| {});
                 }
                 CallbackProgression::Continue

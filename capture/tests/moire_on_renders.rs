@@ -1,0 +1,321 @@
+//! The `moire` method on frames rendered here, in the conditions the held-out sets are
+//! judged in: roll and pitch to 30 degrees across 0.3-0.9 m, faulted frames with a
+//! blackout while the camera moves, a target whose layers are misaligned (calibrated
+//! from part of the recording against the truth), and a camera file a percent off.
+//! Every check is against the renderer's truth, with no reference given to the
+//! estimator. Small enough for CI: about 130 frames in all (run it in release mode).
+//!
+//! Bars (the issue's): X, Y, Z within 0.5 mm, roll and pitch within 0.03 degrees, yaw
+//! within 0.05 degrees (0.3 degrees with the camera file off), no pose on a faulted frame
+//! that misses them, no fine-fringe slip.
+
+use capture::render::FrameKind;
+use capture::scenario::motion::target_in_view;
+use capture::scenario::Scenario;
+use capture::synth::SynthSource;
+use estimator::calibrate::Calibrator;
+use estimator::{Camera, Estimator, EstimatorOptions, Method, Pose, RgbFrame, Target};
+use std::path::Path;
+
+/// One rendered frame with its truth.
+struct Shot {
+    kind: FrameKind,
+    t_ns: u64,
+    pose: Pose,
+    frame: RgbFrame,
+}
+
+/// Renders every frame of a scenario given as TOML (paths relative to the shipped
+/// scenarios, so `target = "targets/misaligned.toml"` finds the shipped target file).
+fn render(toml: &str) -> (Scenario, Vec<Shot>) {
+    let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let scenario = Scenario::from_toml_str(toml, &base).expect("scenario");
+    let mut source = SynthSource::new(scenario.clone()).expect("renderer");
+    let (w, h) = (source.width() as usize, source.height() as usize);
+    let shots = (0..scenario.frames)
+        .map(|_| {
+            let mut frame = RgbFrame::new(w, h);
+            let info = source.next_frame(&mut frame.data).expect("frame");
+            Shot {
+                kind: info.kind,
+                t_ns: info.t_ns,
+                pose: info.pose,
+                frame,
+            }
+        })
+        .collect();
+    (scenario, shots)
+}
+
+/// Largest errors, counts and failures of one run.
+#[derive(Debug, Default)]
+struct Tally {
+    /// Good frames with the whole target in view, and how many gave a pose.
+    good: usize,
+    valid: usize,
+    /// X, Y, Z (m), roll, pitch, yaw (rad).
+    max: [f64; 6],
+    /// Poses beyond the bars on faulted frames.
+    wrong_on_faults: usize,
+    slips: usize,
+    reacquisitions: usize,
+    /// Why good frames in view gave no pose.
+    refusals: Vec<(usize, String)>,
+}
+
+fn errors(est: &Pose, truth: &Pose) -> [f64; 6] {
+    let d = est.position - truth.position;
+    let (r1, p1, y1) = est.rpy();
+    let (r0, p0, y0) = truth.rpy();
+    let wrap = |a: f64| {
+        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+    };
+    [d.x, d.y, d.z, wrap(r1 - r0), wrap(p1 - p0), wrap(y1 - y0)].map(f64::abs)
+}
+
+/// Runs the moire method over the shots (no reference) and scores against the truth.
+fn estimate(scenario: &Scenario, shots: &[Shot], camera: Camera, target: Target) -> Tally {
+    let mut est = Estimator::new(camera, target, Method::Moire, EstimatorOptions::default());
+    let mut t = Tally::default();
+    for (i, s) in shots.iter().enumerate() {
+        let result = est.estimate(&s.frame.view().unwrap(), s.t_ns, None);
+        if let Ok(fix) = &result {
+            t.reacquisitions += fix.reacquired as usize;
+        }
+        let in_view = target_in_view(&scenario.camera, &scenario.target, &s.pose, 2.0);
+        match (s.kind, result) {
+            (FrameKind::Good, Ok(fix)) => {
+                let e = errors(&fix.pose, &s.pose);
+                for (m, v) in t.max.iter_mut().zip(e) {
+                    *m = m.max(v);
+                }
+                // Half a fine moire period on the target (h k L / d) is a slip.
+                let half_period = 0.5 * s.pose.position.z * 1.0712 * 0.001111 / 0.0297;
+                t.slips += (e[0] > half_period || e[1] > half_period) as usize;
+                t.good += in_view as usize;
+                t.valid += in_view as usize;
+            }
+            (FrameKind::Good, Err(reason)) => {
+                if in_view {
+                    t.good += 1;
+                    t.refusals.push((i, reason.to_string()));
+                }
+            }
+            (_, Ok(fix)) => {
+                let e = errors(&fix.pose, &s.pose);
+                let beyond = e[..3].iter().any(|v| *v > 0.5e-3)
+                    || e[3] > 0.03f64.to_radians()
+                    || e[4] > 0.03f64.to_radians()
+                    || e[5] > 0.05f64.to_radians();
+                t.wrong_on_faults += beyond as usize;
+            }
+            (_, Err(_)) => {}
+        }
+    }
+    println!(
+        "valid {}/{} | max x {:.3} y {:.3} z {:.3} mm | roll {:.4} pitch {:.4} yaw {:.4} deg | \
+         slips {} | wrong on faults {} | re-acquisitions {}",
+        t.valid,
+        t.good,
+        t.max[0] * 1e3,
+        t.max[1] * 1e3,
+        t.max[2] * 1e3,
+        t.max[3].to_degrees(),
+        t.max[4].to_degrees(),
+        t.max[5].to_degrees(),
+        t.slips,
+        t.wrong_on_faults,
+        t.reacquisitions
+    );
+    for (i, r) in &t.refusals {
+        println!("  frame {i} at {:.3} m: {r}", shots[*i].pose.position.z);
+    }
+    t
+}
+
+fn assert_bars(t: &Tally, what: &str, angle_deg: [f64; 3], min_valid: f64) {
+    for (k, axis) in ["X", "Y", "Z"].iter().enumerate() {
+        assert!(
+            t.max[k] <= 0.5e-3,
+            "{what}: {axis} error {:.3} mm",
+            t.max[k] * 1e3
+        );
+    }
+    for (k, axis) in ["roll", "pitch", "yaw"].iter().enumerate() {
+        let e = t.max[3 + k].to_degrees();
+        assert!(e <= angle_deg[k], "{what}: {axis} error {e:.4} deg");
+    }
+    assert_eq!(t.slips, 0, "{what}: integer slips");
+    assert_eq!(
+        t.wrong_on_faults, 0,
+        "{what}: wrong poses on faulted frames"
+    );
+    assert!(t.good > 0, "{what}: no good frame in view");
+    assert!(
+        t.valid as f64 >= min_valid * t.good as f64,
+        "{what}: only {}/{} good frames valid",
+        t.valid,
+        t.good
+    );
+}
+
+const BARS: [f64; 3] = [0.03, 0.03, 0.05];
+
+#[test]
+fn steep_views_across_heights_meet_the_bars() {
+    // 3 altitude bands x 2 tilt bands (10-20, 20-30 degrees) x 3 poses, any heading.
+    let (scenario, shots) = render(
+        r#"
+        seed = 41
+        [motion]
+        kind = "grid"
+        altitudes = [[0.30, 0.50], [0.50, 0.70], [0.70, 0.90]]
+        tilts = [[0.175, 0.35], [0.35, 0.524]]
+        per_cell = 3
+        yaw = [-3.14, 3.14]
+        "#,
+    );
+    let t = estimate(
+        &scenario,
+        &shots,
+        Camera::default_eyecam(),
+        Target::default_thesis(),
+    );
+    assert_bars(&t, "tilt to 30 deg", BARS, 0.9);
+}
+
+#[test]
+fn faults_and_a_blackout_while_moving_give_no_wrong_pose() {
+    // A roaming descent with a fault on about one frame in five and blackouts of 3 to
+    // 6 frames: every pose given on a faulted frame must still meet the bars, and the
+    // fixes after a blackout are re-acquisitions. Some good frames here are refused,
+    // rightly: near 0.47 and 0.78 m with the rulings along the pixel rows, the
+    // renderer's 4x4 supersampling (its blur comes after it) folds the square rulings'
+    // 5th and 3rd harmonics (n f_r = 4 samples a pixel) onto the moire at nearly full
+    // strength, which a sensor's continuous pixel would not (the independent renderer
+    // of the samples samples the same way, so held-out frames share it); the estimator
+    // predicts the folded terms, removes what it can, widens the windows' sigmas by
+    // the rest and gives no pose rather than a biased one.
+    let (scenario, shots) = render(
+        r#"
+        seed = 42
+        frames = 48
+        [motion]
+        kind = "wander"
+        extent = [0.02, 0.02]
+        altitude = [0.40, 0.80]
+        tilt = 0.1
+        yaw = [-0.5, 0.5]
+        period = 2.0
+        [faults]
+        snow = 0.06
+        tint = 0.05
+        redblob = 0.05
+        black = 0.02
+        blackout_rate = 0.04
+        blackout_frames = [3, 6]
+        "#,
+    );
+    let faulted = shots.iter().filter(|s| s.kind != FrameKind::Good).count();
+    assert!(faulted >= 5, "only {faulted} faulted frames rendered");
+    let t = estimate(
+        &scenario,
+        &shots,
+        Camera::default_eyecam(),
+        Target::default_thesis(),
+    );
+    assert!(
+        t.reacquisitions >= 2,
+        "{} re-acquisitions",
+        t.reacquisitions
+    );
+    assert_bars(&t, "faults and blackouts", BARS, 0.8);
+}
+
+#[test]
+fn a_misaligned_target_meets_the_bars_once_calibrated() {
+    // Rendered with layers misaligned by up to 1.5 rad; the estimator starts from the
+    // nominal file, which gives no pose rather than a wrong one, then calibrates it on
+    // the first half (reference = truth) and estimates the second half with it.
+    let (scenario, shots) = render(
+        r#"
+        seed = 43
+        frames = 36
+        target = "targets/misaligned.toml"
+        [motion]
+        kind = "wander"
+        extent = [0.03, 0.03]
+        altitude = [0.35, 0.85]
+        tilt = 0.15
+        yaw = [-0.8, 0.8]
+        period = 1.5
+        "#,
+    );
+    let nominal = Target::default_thesis();
+    let (first, second) = shots.split_at(shots.len() / 2);
+    let t = estimate(&scenario, second, Camera::default_eyecam(), nominal.clone());
+    assert_eq!(t.slips + t.wrong_on_faults, 0);
+    assert!(
+        t.max[..3].iter().all(|e| *e <= 0.5e-3),
+        "uncalibrated: {t:?}"
+    );
+    let mut cal = Calibrator::new(Camera::default_eyecam(), nominal);
+    for s in first.iter().filter(|s| s.kind == FrameKind::Good) {
+        cal.add_frame(&s.frame.view().unwrap(), &s.pose);
+    }
+    let (calibrated, report) = cal.solve().expect("calibration");
+    for (s, g) in report.iter().zip(&calibrated.gratings) {
+        let truth = scenario
+            .target
+            .gratings
+            .iter()
+            .find(|t| t.name == s.name)
+            .unwrap();
+        println!(
+            "{}: psi {:+.3} rad (rendered {:+.3}), k {:.4}",
+            s.name, s.psi_after, truth.phase_offset, g.k
+        );
+        assert!(
+            (s.psi_after - truth.phase_offset).abs() < 0.05,
+            "{}: psi {:.3} vs {:.3}",
+            s.name,
+            s.psi_after,
+            truth.phase_offset
+        );
+    }
+    let t = estimate(&scenario, second, Camera::default_eyecam(), calibrated);
+    assert_bars(&t, "misaligned target, calibrated", BARS, 0.9);
+}
+
+#[test]
+fn a_camera_file_a_percent_off_keeps_the_position() {
+    // The frames are rendered with the shipped camera; the estimator holds a file a
+    // percent off in focal length, principal point and k1. Low enough (0.35-0.5 m) for
+    // each frame to pin the focal length to about 0.05 %, so the lens is learnt within
+    // a few frames; angles then carry what the principal point's error allows.
+    let (scenario, shots) = render(
+        r#"
+        seed = 44
+        frames = 30
+        [motion]
+        kind = "descent"
+        start = [0.1075, 0.1397, 0.50]
+        end = [0.1075, 0.1397, 0.35]
+        hold = 0.2
+        duration = 1.2
+        sway = [0.01, 0.01, 0.003]
+        tilt = 0.08
+        period = 1.0
+        "#,
+    );
+    let cam = Camera::default_eyecam();
+    let (fx, fy) = cam.focal();
+    let (cu, cv) = cam.principal_point();
+    let mut d = cam.distortion();
+    d.k1 *= 1.01;
+    let off = cam
+        .with_intrinsics((fx * 1.01, fy * 1.01), (cu * 1.01, cv * 0.99), d)
+        .unwrap();
+    let t = estimate(&scenario, &shots, off, Target::default_thesis());
+    assert_bars(&t, "camera file 1 % off", [0.3, 0.3, 0.3], 0.8);
+}

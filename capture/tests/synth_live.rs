@@ -1,0 +1,142 @@
+//! The synthetic camera live over shared memory: `synth live` publishes exactly the
+//! frames `SynthSource` renders offline for the same scenario, in order, each with
+//! its true pose on the reference service at its capture time; a pose feed drives
+//! the camera instead of the scenario, and a frame the feed has no pose for is
+//! published flagged corrupt without a reference.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use capture::live::{LiveOptions, LiveSynth};
+use capture::shipped::load_scenario;
+use capture::synth::SynthSource;
+use estimator::Pose;
+use nalgebra::Vector3;
+use shm_config::messages::FRAME_FLAG_CORRUPT;
+use shm_config::{Bus, ReferencePose, ServiceLimits};
+
+mod bus_tap;
+use bus_tap::Tap;
+
+/// Collects `n` frames (and every reference) or gives up after `limit`; then waits a
+/// moment for the last frame's reference.
+fn collect(tap: &Tap, n: usize, limit: Duration) -> (bus_tap::Frames, Vec<ReferencePose>) {
+    let (got, mut references) = tap.collect(n, limit);
+    std::thread::sleep(Duration::from_millis(20));
+    tap.drain_references(&mut references);
+    (got, references)
+}
+
+fn assert_pose_eq(r: &ReferencePose, want: &Pose, what: &str) {
+    let p = want.position;
+    let got = r.position.iter().chain(&r.quaternion_wxyz);
+    for (a, b) in got.zip([p.x, p.y, p.z].into_iter().chain(want.wxyz())) {
+        assert!(
+            (a - b).abs() < 1e-12,
+            "{what}: reference {r:?}, want {want:?}"
+        );
+    }
+}
+
+#[test]
+fn synth_live_publishes_the_offline_frames_in_order_with_their_truth() {
+    const N: usize = 4;
+    let tap = Tap::new("live");
+    let prefix = tap.prefix.clone();
+    let child = Command::new(env!("CARGO_BIN_EXE_synth"))
+        .args(["live", "hover", "--fps", "40", "--frames", &N.to_string()])
+        .args(["--prefix", prefix.as_str()])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (got, references) = collect(&tap, N, Duration::from_secs(60));
+    let out = child.wait_with_output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "synth live failed: {log}");
+    assert_eq!(got.len(), N, "{log}");
+
+    // The same scenario at the same rate, rendered offline.
+    let mut scenario = load_scenario(Path::new("hover")).unwrap();
+    scenario.rate = 40.0;
+    let mut offline = SynthSource::new(scenario.clone()).unwrap();
+    let mut want = vec![0u8; offline.frame_bytes()];
+    for (k, (h, data)) in got.iter().enumerate() {
+        offline.next_frame(&mut want).unwrap();
+        assert_eq!((h.sequence, h.source_index), (k as u64, k as u64));
+        assert_eq!(h.source_t_ns, scenario.t_ns(k as u64));
+        assert_eq!((h.width, h.height, h.stride), (640, 480, 640 * 3));
+        assert_eq!(h.flags, 0);
+        assert!(
+            *data == want,
+            "frame {k}: pixels differ from the offline render"
+        );
+        assert!(h.capture_ns <= h.publish_ns);
+        if k > 0 {
+            assert!(
+                h.capture_ns > got[k - 1].0.capture_ns,
+                "frame {k} out of order"
+            );
+        }
+        let r = references
+            .iter()
+            .find(|r| r.t_ns == h.capture_ns)
+            .unwrap_or_else(|| panic!("frame {k}: no reference at its capture time"));
+        assert_pose_eq(r, &scenario.pose(k as u64), &format!("frame {k}"));
+    }
+    assert_eq!(references.len(), N);
+}
+
+#[test]
+fn a_pose_feed_drives_the_live_camera() {
+    let tap = Tap::new("feed");
+    let prefix = tap.prefix.clone();
+    // A "vehicle" handing poses over a channel: three poses, then nothing.
+    let fed: Vec<Pose> = (0..3)
+        .map(|i| {
+            Pose::from_rpy(
+                Vector3::new(0.1, 0.14, 0.5 + 0.05 * i as f64),
+                0.02 * i as f64,
+                0.0,
+                0.1,
+            )
+        })
+        .collect();
+    let (tx, rx) = std::sync::mpsc::channel::<Pose>();
+    for p in &fed {
+        tx.send(*p).unwrap();
+    }
+    drop(tx);
+    let camera_prefix = prefix.clone();
+    let camera = std::thread::spawn(move || {
+        let bus = Bus::new(&camera_prefix, &ServiceLimits::default(), "synth").unwrap();
+        let scenario = load_scenario(Path::new("hover")).unwrap();
+        let source = SynthSource::new(scenario)
+            .unwrap()
+            .with_pose_feed(move |_frame, _t_ns| rx.try_recv().ok());
+        let opts = LiveOptions {
+            frames: Some(4),
+            ..LiveOptions::default()
+        };
+        LiveSynth::open(source, &opts, &bus).unwrap().run().unwrap()
+    });
+    let (got, references) = collect(&tap, 4, Duration::from_secs(60));
+    let stats = camera.join().unwrap();
+    assert_eq!((stats.published, stats.corrupt), (4, 1));
+    assert_eq!(got.len(), 4);
+    for (k, (h, data)) in got.iter().enumerate().take(3) {
+        assert_eq!(h.flags, 0);
+        assert_eq!(data.len(), 640 * 480 * 3);
+        let r = references.iter().find(|r| r.t_ns == h.capture_ns).unwrap();
+        assert_pose_eq(r, &fed[k], &format!("fed frame {k}"));
+    }
+    let (last, data) = &got[3];
+    assert_ne!(
+        last.flags & FRAME_FLAG_CORRUPT,
+        0,
+        "no pose: flagged corrupt"
+    );
+    assert!(data.is_empty());
+    assert!(!references.iter().any(|r| r.t_ns == last.capture_ns));
+    assert_eq!(references.len(), 3);
+}
