@@ -68,6 +68,7 @@ pub fn config(src: &DemoSource) -> anyhow::Result<SystemConfig> {
                 looping: false,
                 publish_truth: true,
                 render_nice: shm_config::config::DEFAULT_RENDER_NICE,
+                follow_vehicle: false,
             }
         }
     };

@@ -140,3 +140,55 @@ fn a_pose_feed_drives_the_live_camera() {
     assert!(!references.iter().any(|r| r.t_ns == last.capture_ns));
     assert_eq!(references.len(), 3);
 }
+
+#[test]
+fn the_live_camera_follows_a_vehicle_in_another_process() {
+    let tap = Tap::new("veh");
+    let prefix = tap.prefix.clone();
+    // The "vehicle": publishes where it is every 5 ms, as a simulation would.
+    let at = Pose::from_rpy(Vector3::new(0.09, 0.15, 0.45), 0.03, -0.02, 0.2);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (vehicle_prefix, vehicle_stop) = (prefix.clone(), stop.clone());
+    let vehicle = std::thread::spawn(move || {
+        let bus = Bus::new(&vehicle_prefix, &ServiceLimits::default(), "vehicle").unwrap();
+        let publisher = bus.vehicle().unwrap().publisher_builder().create().unwrap();
+        let p = at.position;
+        while !vehicle_stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let msg = ReferencePose {
+                position: [p.x, p.y, p.z],
+                quaternion_wxyz: at.wxyz(),
+                ..Default::default()
+            };
+            publisher.send_copy(msg).unwrap();
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    });
+    let child = Command::new(env!("CARGO_BIN_EXE_synth"))
+        .args([
+            "live",
+            "hover",
+            "--fps",
+            "40",
+            "--frames",
+            "3",
+            "--follow-vehicle",
+        ])
+        .args(["--prefix", prefix.as_str()])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (got, references) = collect(&tap, 3, Duration::from_secs(60));
+    let out = child.wait_with_output().unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "synth live failed: {log}");
+    assert_eq!(got.len(), 3, "{log}");
+    for (k, (h, data)) in got.iter().enumerate() {
+        assert_eq!(h.flags & FRAME_FLAG_CORRUPT, 0, "frame {k} has no pose");
+        assert_eq!(data.len(), 640 * 480 * 3);
+        let r = references.iter().find(|r| r.t_ns == h.capture_ns).unwrap();
+        assert_pose_eq(r, &at, &format!("frame {k} at the vehicle's pose"));
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    vehicle.join().unwrap();
+}

@@ -183,6 +183,12 @@ impl Bus {
         self.messages(&self.names.reference, 1)
     }
 
+    /// Poses of a simulated vehicle (where the synthetic camera is); a late
+    /// subscriber gets the latest one.
+    pub fn vehicle(&self) -> Result<MessageService<ReferencePose>, BusError> {
+        self.messages(&self.names.vehicle, 1)
+    }
+
     /// Commands of the landing controller; a late subscriber gets the latest one.
     pub fn controls(&self) -> Result<MessageService<ControlCommand>, BusError> {
         self.messages(&self.names.control, 1)

@@ -187,6 +187,10 @@ pub enum SourceConfig {
         /// takes both cores for ~13 ms a frame and must leave the estimator its CPU.
         #[serde(default = "default_render_nice")]
         render_nice: u8,
+        /// Fly where a simulated vehicle says: each frame takes the newest pose on
+        /// the vehicle service instead of the scenario's motion.
+        #[serde(default)]
+        follow_vehicle: bool,
     },
     /// A V4L2 camera.
     V4l {

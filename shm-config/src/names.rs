@@ -99,6 +99,8 @@ pub struct ServiceNames {
     pub reference: String,
     /// Signalled after each reference pose is sent.
     pub reference_event: String,
+    /// `ReferencePose` of a simulated vehicle: where the synthetic camera is.
+    pub vehicle: String,
     /// Latency summaries of the monitor.
     pub latency: String,
     /// `ControlCommand` of the landing controller.
@@ -117,6 +119,7 @@ impl ServiceNames {
             poses_event: format!("{p}/poses/event"),
             reference: format!("{p}/reference"),
             reference_event: format!("{p}/reference/event"),
+            vehicle: format!("{p}/vehicle"),
             latency: format!("{p}/latency"),
             control: format!("{p}/control"),
             control_event: format!("{p}/control/event"),
@@ -124,7 +127,7 @@ impl ServiceNames {
     }
 
     /// All names, for listing and removal.
-    pub fn all(&self) -> [&str; 9] {
+    pub fn all(&self) -> [&str; 10] {
         [
             &self.frames,
             &self.frames_event,
@@ -132,6 +135,7 @@ impl ServiceNames {
             &self.poses_event,
             &self.reference,
             &self.reference_event,
+            &self.vehicle,
             &self.latency,
             &self.control,
             &self.control_event,

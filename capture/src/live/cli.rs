@@ -43,6 +43,12 @@ pub struct LiveArgs {
     /// Do not publish the true poses on the reference service.
     #[arg(long)]
     pub no_truth: bool,
+    /// Fly where a simulated vehicle says: each frame takes the newest pose on the
+    /// set's vehicle service instead of the scenario's motion (faults, noise and
+    /// rate still come from the scenario). Frames before the first pose are
+    /// published flagged corrupt.
+    #[arg(long)]
+    pub follow_vehicle: bool,
     /// Stop after this many frames (all passes together).
     #[arg(long)]
     pub max_frames: Option<u64>,
@@ -85,8 +91,10 @@ impl LiveArgs {
             looping,
             publish_truth,
             render_nice,
+            follow_vehicle,
         } = &cfg.source
         {
+            opts.follow_vehicle = *follow_vehicle;
             nice = i32::from(*render_nice);
             (fps, seed, frames) = (*f, *s, *n);
             opts.looping = *looping;
@@ -117,6 +125,7 @@ impl LiveArgs {
         };
         opts.looping |= self.looping;
         opts.publish_truth &= !self.no_truth;
+        opts.follow_vehicle |= self.follow_vehicle;
         opts.max_frames = self.max_frames;
         opts.wait_for_estimator = self.wait_for_estimator;
         opts.wait_timeout = Duration::from_secs_f64(self.wait_timeout_s.clamp(0.0, 3600.0));

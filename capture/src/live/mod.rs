@@ -15,8 +15,9 @@
 //! by other work) is counted late and the schedule shifts by the delay: later
 //! frames keep their spacing instead of going out in a catch-up burst.
 //!
-//! The poses come from the scenario, or from a pose feed
-//! ([`SynthSource::with_pose_feed`]: a simulated vehicle). A frame whose pose the
+//! The poses come from the scenario, from the set's vehicle service
+//! ([`LiveOptions::follow_vehicle`]: a simulated vehicle in another process), or
+//! from a pose feed ([`SynthSource::with_pose_feed`], in-process). A frame whose pose the
 //! feed does not give, or whose render fails, is published flagged corrupt with an
 //! empty payload, so every frame is accounted for downstream.
 //!
@@ -29,10 +30,13 @@ pub mod pool;
 
 use std::time::Duration;
 
-use shm_config::{clock, Bus};
+use estimator::Pose;
+use nalgebra::Vector3;
+use shm_config::bus::MessageSubscriber;
+use shm_config::{clock, Bus, ReferencePose};
 
 use crate::replay::{FrameMeta, FrameOutlet, Sent};
-use crate::synth::SynthSource;
+use crate::synth::{SynthError, SynthSource};
 pub use pool::{render_pool, RenderPriority};
 
 /// How to publish.
@@ -50,6 +54,9 @@ pub struct LiveOptions {
     pub wait_for_estimator: bool,
     pub wait_timeout: Duration,
     pub priority: RenderPriority,
+    /// Take each frame's pose from the vehicle service (the newest pose there), not
+    /// from the scenario.
+    pub follow_vehicle: bool,
 }
 
 impl Default for LiveOptions {
@@ -62,6 +69,7 @@ impl Default for LiveOptions {
             wait_for_estimator: false,
             wait_timeout: Duration::from_secs(10),
             priority: RenderPriority::default(),
+            follow_vehicle: false,
         }
     }
 }
@@ -90,17 +98,30 @@ pub struct LiveSynth<'a> {
     outlet: FrameOutlet,
     pool: rayon::ThreadPool,
     opts: LiveOptions,
+    /// The vehicle's poses (with `follow_vehicle`) and the newest one seen.
+    vehicle: Option<(MessageSubscriber<ReferencePose>, Option<Pose>)>,
 }
 
 impl<'a> LiveSynth<'a> {
     /// Opens the services and starts the render threads (setup errors).
     pub fn open(source: SynthSource, opts: &LiveOptions, bus: &'a Bus) -> anyhow::Result<Self> {
+        let vehicle = match opts.follow_vehicle {
+            true => Some((
+                bus.vehicle()?
+                    .subscriber_builder()
+                    .create()
+                    .map_err(|e| anyhow::anyhow!("subscribing to the vehicle poses: {e:?}"))?,
+                None,
+            )),
+            false => None,
+        };
         Ok(Self {
             pool: render_pool(opts.priority)?,
             outlet: FrameOutlet::open(bus, "synth")?,
             source,
             opts: opts.clone(),
             bus,
+            vehicle,
         })
     }
 
@@ -178,6 +199,15 @@ impl<'a> LiveSynth<'a> {
     ) -> anyhow::Result<Sent> {
         let size = (self.source.width(), self.source.height());
         let pose = match self.source.next_pose() {
+            Ok(p) => match &mut self.vehicle {
+                None => Ok(p),
+                Some((sub, newest)) => newest_vehicle_pose(sub, newest).ok_or(SynthError::NoPose {
+                    frame: meta.source_index,
+                }),
+            },
+            Err(e) => Err(e),
+        };
+        let pose = match pose {
             Ok(p) => p,
             Err(e) => {
                 return self
@@ -198,4 +228,27 @@ impl<'a> LiveSynth<'a> {
                 done.map(|_| ())
             })
     }
+}
+
+/// The newest valid vehicle pose: drains what arrived since the last frame and keeps
+/// the latest one with a finite position and a unit quaternion (a malformed message
+/// is skipped, never rendered).
+fn newest_vehicle_pose(
+    sub: &MessageSubscriber<ReferencePose>,
+    newest: &mut Option<Pose>,
+) -> Option<Pose> {
+    while let Ok(Some(r)) = sub.receive() {
+        let [w, x, y, z] = r.quaternion_wxyz;
+        let norm = (w * w + x * x + y * y + z * z).sqrt();
+        let finite = r
+            .position
+            .iter()
+            .chain(&r.quaternion_wxyz)
+            .all(|v| v.is_finite());
+        if finite && (norm - 1.0).abs() < 1e-3 {
+            let [px, py, pz] = r.position;
+            *newest = Some(Pose::from_wxyz(Vector3::new(px, py, pz), w, x, y, z));
+        }
+    }
+    *newest
 }

@@ -179,8 +179,10 @@ fn synth_names_a_builtin_scenario_or_a_file() {
             looping,
             publish_truth,
             render_nice,
+            follow_vehicle,
         } => {
             assert_eq!(*render_nice, 10);
+            assert!(!follow_vehicle, "the scenario flies the camera by default");
             assert_eq!(builtin_scenario(scenario), Some("descent"));
             assert_eq!((*fps, *seed, *frames, *looping), (None, None, None, false));
             assert!(publish_truth);
