@@ -14,7 +14,8 @@ use capture::scenario::motion::target_in_view;
 use capture::scenario::Scenario;
 use capture::synth::SynthSource;
 use estimator::calibrate::Calibrator;
-use estimator::{Camera, Estimator, EstimatorOptions, Method, Pose, RgbFrame, Target};
+use estimator::score;
+use estimator::{Axis, Camera, Estimator, EstimatorOptions, Method, Pose, RgbFrame, Target};
 use std::path::Path;
 
 /// One rendered frame with its truth.
@@ -63,14 +64,9 @@ struct Tally {
     refusals: Vec<(usize, String)>,
 }
 
+/// Absolute errors X, Y, Z (m), roll, pitch, yaw (rad) of `est` against `truth`.
 fn errors(est: &Pose, truth: &Pose) -> [f64; 6] {
-    let d = est.position - truth.position;
-    let (r1, p1, y1) = est.rpy();
-    let (r0, p0, y0) = truth.rpy();
-    let wrap = |a: f64| {
-        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-    };
-    [d.x, d.y, d.z, wrap(r1 - r0), wrap(p1 - p0), wrap(y1 - y0)].map(f64::abs)
+    score::errors(est, truth).map(f64::abs)
 }
 
 /// Runs the moire method over the shots (no reference) and scores against the truth.
@@ -90,8 +86,13 @@ fn estimate(scenario: &Scenario, shots: &[Shot], camera: Camera, target: Target)
                     *m = m.max(v);
                 }
                 // Half a fine moire period on the target (h k L / d) is a slip.
-                let half_period = 0.5 * s.pose.position.z * 1.0712 * 0.001111 / 0.0297;
-                t.slips += (e[0] > half_period || e[1] > half_period) as usize;
+                let h = s.pose.position.z;
+                let slipped = [(Axis::X, e[0]), (Axis::Y, e[1])]
+                    .iter()
+                    .any(|&(axis, err)| {
+                        score::fine_period(&scenario.target, axis, h).is_some_and(|p| err > 0.5 * p)
+                    });
+                t.slips += slipped as usize;
                 t.good += in_view as usize;
                 t.valid += in_view as usize;
             }
