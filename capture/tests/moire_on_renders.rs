@@ -9,7 +9,7 @@
 //! within 0.05 degrees (0.3 degrees with the camera file off), no pose on a faulted frame
 //! that misses them, no fine-fringe slip.
 
-use capture::render::FrameKind;
+use capture::render::{Fault, FrameKind, RenderSettings, Renderer};
 use capture::scenario::motion::target_in_view;
 use capture::scenario::Scenario;
 use capture::synth::SynthSource;
@@ -64,6 +64,31 @@ struct Tally {
     refusals: Vec<(usize, String)>,
 }
 
+impl Tally {
+    /// Scores one pose against the truth: its absolute errors, kept in the maxima.
+    fn record(&mut self, est: &Pose, truth: &Pose) -> [f64; 6] {
+        let e = errors(est, truth);
+        for (m, v) in self.max.iter_mut().zip(e) {
+            *m = m.max(v);
+        }
+        e
+    }
+
+    /// The largest errors, mm and degrees.
+    fn max_line(&self) -> String {
+        let m = self.max;
+        format!(
+            "max x {:.3} y {:.3} z {:.3} mm | roll {:.4} pitch {:.4} yaw {:.4} deg",
+            m[0] * 1e3,
+            m[1] * 1e3,
+            m[2] * 1e3,
+            m[3].to_degrees(),
+            m[4].to_degrees(),
+            m[5].to_degrees()
+        )
+    }
+}
+
 /// Absolute errors X, Y, Z (m), roll, pitch, yaw (rad) of `est` against `truth`.
 fn errors(est: &Pose, truth: &Pose) -> [f64; 6] {
     score::errors(est, truth).map(f64::abs)
@@ -81,10 +106,7 @@ fn estimate(scenario: &Scenario, shots: &[Shot], camera: Camera, target: Target)
         let in_view = target_in_view(&scenario.camera, &scenario.target, &s.pose, 2.0);
         match (s.kind, result) {
             (FrameKind::Good, Ok(fix)) => {
-                let e = errors(&fix.pose, &s.pose);
-                for (m, v) in t.max.iter_mut().zip(e) {
-                    *m = m.max(v);
-                }
+                let e = t.record(&fix.pose, &s.pose);
                 // Half a fine moire period on the target (h k L / d) is a slip.
                 let h = s.pose.position.z;
                 let slipped = [(Axis::X, e[0]), (Axis::Y, e[1])]
@@ -114,16 +136,10 @@ fn estimate(scenario: &Scenario, shots: &[Shot], camera: Camera, target: Target)
         }
     }
     println!(
-        "valid {}/{} | max x {:.3} y {:.3} z {:.3} mm | roll {:.4} pitch {:.4} yaw {:.4} deg | \
-         slips {} | wrong on faults {} | re-acquisitions {}",
+        "valid {}/{} | {} | slips {} | wrong on faults {} | re-acquisitions {}",
         t.valid,
         t.good,
-        t.max[0] * 1e3,
-        t.max[1] * 1e3,
-        t.max[2] * 1e3,
-        t.max[3].to_degrees(),
-        t.max[4].to_degrees(),
-        t.max[5].to_degrees(),
+        t.max_line(),
         t.slips,
         t.wrong_on_faults,
         t.reacquisitions
@@ -319,4 +335,114 @@ fn a_camera_file_a_percent_off_keeps_the_position() {
         .unwrap();
     let t = estimate(&scenario, &shots, off, Target::default_thesis());
     assert_bars(&t, "camera file 1 % off", [0.3, 0.3, 0.3], 0.8);
+}
+
+#[test]
+fn a_light_cut_by_the_border_leaves_a_moire_pose() {
+    // Views where one corner light sits half outside the image while the strips are in
+    // view: the light stage labels it from the other four and flags it, the moire fit
+    // goes on with four lights and the fringes (a fresh estimator each frame, so every
+    // pose is a cold self-seeded acquisition); the lights method, which needs all five,
+    // refuses.
+    let camera = Camera::default_eyecam();
+    let target = Target::default_thesis();
+    let mut renderer =
+        Renderer::new(camera.clone(), target.clone(), RenderSettings::default()).expect("renderer");
+    let (w, h) = (camera.width() as f64 - 1.0, camera.height() as f64 - 1.0);
+    let centre = nalgebra::Vector2::new(w / 2.0, h / 2.0);
+    let lights = target.light_positions();
+    let pixel = |pose: &Pose, k: usize| {
+        let p = pose.target_to_camera(&nalgebra::Vector3::new(lights[k].x, lights[k].y, 0.0));
+        camera.project(&p).expect("light in front")
+    };
+    let mut used = 0;
+    let mut t = Tally::default();
+    for (i, &(height, tilt, yaw, k)) in [
+        (0.45, 0.05, 0.4, 4),
+        (0.55, 0.12, 2.1, 1),
+        (0.65, 0.0, -1.2, 2),
+        (0.75, 0.2, 2.8, 3),
+        (0.85, 0.1, -2.5, 4),
+        (0.6, 0.25, 1.0, 2),
+        (0.5, 0.15, -0.3, 3),
+        (0.7, 0.05, 0.9, 1),
+        (0.4, 0.1, 1.6, 4),
+        (0.8, 0.3, -2.0, 2),
+        (0.6, 0.0, 0.2, 1),
+        (0.5, 0.2, -1.7, 3),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let rot = Pose::from_rpy(nalgebra::Vector3::zeros(), tilt, -0.5 * tilt, yaw).rotation;
+        let look_at = nalgebra::Vector3::new(0.1075, 0.1397, 0.0);
+        let mut pose = Pose::new(look_at - rot * nalgebra::Vector3::z() * height, rot);
+        // Slide sideways, light k moving straight out, until its centre is on the border.
+        let d = (pixel(&pose, k).coords - centre).normalize();
+        let step = rot * nalgebra::Vector3::new(d.x, d.y, 0.0) * 1e-4;
+        for _ in 0..10_000 {
+            let p = pixel(&pose, k);
+            if p.x <= 0.0 || p.y <= 0.0 || p.x >= w || p.y >= h {
+                break;
+            }
+            pose.position -= step;
+        }
+        // Only views where the other lights and the strips are well inside.
+        let radius = camera.focal().0 * target.lights.radius / height;
+        let others_inside =
+            (0..5).all(|j| j == k || camera.contains(&pixel(&pose, j), radius + 4.0));
+        if !others_inside || !strips_in_view(&camera, &target, &pose) {
+            continue;
+        }
+        used += 1;
+        let frame = renderer
+            .render(&pose, &Fault::None, 90 + i as u64)
+            .expect("render");
+        let mut lights_only = Estimator::new(
+            camera.clone(),
+            target.clone(),
+            Method::Lights,
+            Default::default(),
+        );
+        assert_eq!(
+            lights_only.estimate(&frame.view().unwrap(), 0, None).err(),
+            Some(estimator::Reason::OutOfView),
+            "view {i}: the lights method needs five whole lights"
+        );
+        let mut moire = Estimator::new(
+            camera.clone(),
+            target.clone(),
+            Method::Moire,
+            Default::default(),
+        );
+        t.good += 1;
+        match moire.estimate(&frame.view().unwrap(), 0, None) {
+            Ok(fix) => {
+                t.valid += 1;
+                t.record(&fix.pose, &pose);
+            }
+            Err(r) => t.refusals.push((i, r.to_string())),
+        }
+    }
+    println!(
+        "{used} views, {} poses, refused {:?} | {}",
+        t.valid,
+        t.refusals,
+        t.max_line()
+    );
+    assert!(used >= 6, "only {used} usable views");
+    assert_bars(&t, "a light cut by the border", BARS, 1.0);
+}
+
+/// Every strip corner at least 2 px inside the image.
+fn strips_in_view(camera: &Camera, target: &Target, pose: &Pose) -> bool {
+    target.gratings.iter().all(|g| {
+        [g.start, g.end].iter().all(|&a| {
+            g.band.iter().all(|&b| {
+                let p = g.point(a, b);
+                let c = pose.target_to_camera(&nalgebra::Vector3::new(p.x, p.y, 0.0));
+                c.z > 0.0 && camera.project(&c).is_some_and(|q| camera.contains(&q, 2.0))
+            })
+        })
+    })
 }

@@ -97,7 +97,7 @@ impl Calibrator {
         let footprint = reference.position.z * self.table.block() as f64 / self.camera.focal().0;
         let settings = DemodSettings {
             margin: self.margin + 0.75 * footprint,
-            second_harmonic: true,
+            third_harmonic: true,
             nuisance: false,
         };
         let mut added = 0;

@@ -12,7 +12,10 @@ pub struct Observation<'a> {
     pub image: RgbImage<'a>,
     /// Light centroids in the distorted image, pixels, in A, B, C, D, E order.
     pub lights: [Point2<f64>; 5],
-    /// The pose fitted to the five lights alone (perspective-n-point).
+    /// The light (0..5 = A..E) cut by the image border, if one is: its entry in
+    /// `lights` is not a measurement.
+    pub cut: Option<usize>,
+    /// The pose fitted to the lights alone (perspective-n-point; the whole ones).
     pub lights_pose: Pose,
     /// RMS reprojection error of that fit, pixels.
     pub lights_rms_px: f64,

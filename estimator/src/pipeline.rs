@@ -105,6 +105,15 @@ impl Estimator {
         &self.target
     }
 
+    /// The moire solver, when that is the method (its lens belief and last frame's
+    /// measurements, for diagnostics).
+    pub fn moire(&self) -> Option<&crate::moire::MoireSolver> {
+        match &self.solver {
+            Solver::Moire(s) => Some(s),
+            _ => None,
+        }
+    }
+
     /// The lights of the last frame, when the light stage found them.
     pub fn last_lights(&self) -> Option<&LightSet> {
         self.last_lights.as_ref()
@@ -138,6 +147,11 @@ impl Estimator {
         self.last_lights = Some(lights);
         let fit = lights.fit;
         self.sane(&fit.pose, &lights, &self.camera)?;
+        // A light cut by the border leaves four: enough for the joint fit with the
+        // fringes, not for the methods that take their pose or their yaw from the lights.
+        if lights.cut.is_some() && !matches!(self.solver, Solver::Moire(_)) {
+            return Err(Reason::OutOfView);
+        }
         let fix = match &mut self.solver {
             Solver::Lights => Fix {
                 pose: fit.pose,
@@ -163,7 +177,9 @@ impl Estimator {
         if !pose.is_finite() || pose.position.z < self.options.min_height {
             return Err(Reason::FitFailed);
         }
-        for (w, px) in self.target.light_positions().iter().zip(&lights.pixels) {
+        let world = self.target.light_positions();
+        for k in (0..5).filter(|&k| lights.cut != Some(k)) {
+            let (w, px) = (world[k], lights.pixels[k]);
             let p = pose.target_to_camera(&Vector3::new(w.x, w.y, 0.0));
             match camera.project(&p) {
                 Some(q) if (q - px).norm() <= self.options.max_light_error_px => {}
@@ -178,6 +194,7 @@ fn observation<'a>(image: &RgbImage<'a>, lights: &LightSet, t_ns: u64) -> Observ
     Observation {
         image: *image,
         lights: lights.pixels,
+        cut: lights.cut,
         lights_pose: lights.fit.pose,
         lights_rms_px: lights.fit.rms_px,
         t_ns,

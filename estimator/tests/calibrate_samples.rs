@@ -93,6 +93,7 @@ fn fly(set: &str, target: &Target) -> Option<(usize, usize, usize, f64, f64)> {
             continue;
         };
         let obs = Observation {
+            cut: None,
             image,
             lights: lights.pixels,
             lights_pose: fit.pose,

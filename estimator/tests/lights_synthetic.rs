@@ -212,17 +212,47 @@ fn missing_and_cut_lights_are_named() {
         find_lights(&frame.view().unwrap(), &camera, &target).err(),
         Some(Reason::TooFewLights)
     );
-    // Slide the camera until light E sits half outside the right border.
-    let e = target.light_positions()[4];
-    let mut shifted = pose;
-    for step in 0..400 {
-        shifted.position.x = pose.position.x - 0.001 * step as f64;
-        let px = project(&camera, &shifted, Vector3::new(e.x, e.y, 0.0)).unwrap();
-        if px.x >= camera.width() as f64 - 1.0 {
-            break;
+    // Slide the camera sideways until light `k` reaches column `limit`.
+    let slide = |from: &Pose, k: usize, limit: f64| {
+        let w = target.light_positions()[k];
+        let step = from.rotation * Vector3::x() * 1e-4;
+        let mut p = *from;
+        for _ in 0..4000 {
+            match project(&camera, &p, Vector3::new(w.x, w.y, 0.0)) {
+                Some(px) if px.x < limit => p.position -= step,
+                _ => break,
+            }
         }
+        p
+    };
+    let edge = camera.width() as f64 - 1.0;
+    // Yawed so that E alone nears the right border. Half outside it, E is labelled from
+    // the other four and flagged cut, its centroid left out of the fit.
+    let look_at = Vector3::new(0.1075, 0.1397, 0.0);
+    let rot = Pose::from_rpy(Vector3::zeros(), 0.0, 0.0, 0.5).rotation;
+    let yawed = Pose::new(look_at - rot * Vector3::z() * 0.6, rot);
+    let half_out = slide(&yawed, 4, edge);
+    let frame = render(&camera, &half_out, &lights(&target));
+    let set = find_lights(&frame.view().unwrap(), &camera, &target).expect("four whole lights");
+    assert_eq!(set.cut, Some(4));
+    let truth = true_pixels(&camera, &target, &half_out);
+    for k in 0..4 {
+        let d = (set.pixels[k] - truth[k]).norm();
+        assert!(d < 0.3, "light {k} off by {d:.3} px");
     }
-    let frame = render(&camera, &shifted, &lights(&target));
+    let dp = (set.fit.pose.position - half_out.position).norm();
+    assert!(dp < 0.01, "four-light pose off by {dp} m");
+    // A light whose blurred rim just reaches the border is still measured: the
+    // symmetric band finds its centre.
+    let radius = camera.focal().0 * target.lights.radius / 0.6;
+    let grazing = slide(&yawed, 4, edge - radius);
+    let frame = render(&camera, &grazing, &lights(&target));
+    let set = find_lights(&frame.view().unwrap(), &camera, &target).expect("lights");
+    assert_eq!(set.cut, None);
+    // Level, D and E reach the border together: with D half out, E is too; two cut
+    // lights are too few to trust.
+    let both = slide(&pose, 3, edge);
+    let frame = render(&camera, &both, &lights(&target));
     assert_eq!(
         find_lights(&frame.view().unwrap(), &camera, &target).err(),
         Some(Reason::OutOfView)

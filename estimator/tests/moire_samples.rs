@@ -33,6 +33,7 @@ fn run_with(set: &str, solver_camera: &Camera, config: MoireConfig) -> Option<Er
                 let fit = solve_planar(solver_camera, &target.light_positions(), &lights.pixels)
                     .ok_or(estimator::Reason::FitFailed)?;
                 let obs = Observation {
+                    cut: None,
                     image,
                     lights: lights.pixels,
                     lights_pose: fit.pose,

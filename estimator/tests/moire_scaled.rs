@@ -52,6 +52,7 @@ fn larger_sensor_modes_meet_the_bars() {
         for row in &rows {
             let frame = upsample(&read_png(&frame_path(&dir, row.frame)), s);
             let obs = Observation {
+                cut: None,
                 image: frame.view().unwrap(),
                 lights: true_lights(&cam, &target, &row.pose, 0.05 * s as f64, &mut rng),
                 lights_pose: perturbed(&row.pose, &mut rng),

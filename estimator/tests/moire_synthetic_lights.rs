@@ -19,6 +19,7 @@ fn run(set: &str, solver_camera: Camera, render_camera: &Camera, noise_px: f64) 
         let frame = read_png(&frame_path(&dir, row.frame));
         let lights = true_lights(render_camera, &target, &row.pose, noise_px, &mut rng);
         let obs = Observation {
+            cut: None,
             image: frame.view().unwrap(),
             lights,
             lights_pose: perturbed(&row.pose, &mut rng),

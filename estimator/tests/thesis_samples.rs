@@ -136,6 +136,7 @@ fn run(set: &str, seeded: bool) -> Option<(Maxima, Vec<Estimate>)> {
         let fit =
             solve_planar(&camera, &target.light_positions(), &lights.pixels).expect("lights pose");
         let obs = Observation {
+            cut: None,
             image,
             lights: lights.pixels,
             lights_pose: fit.pose,

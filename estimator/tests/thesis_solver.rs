@@ -123,6 +123,7 @@ fn observe<'a>(
     let dr = 0.3f64.to_radians();
     let off = pose.position + Vector3::new(-pose.position.z * dr, 0.0, 0.002);
     Observation {
+        cut: None,
         image: frame.view().expect("frame"),
         lights,
         lights_pose: Pose::from_rpy(off, r + dr, p, y),

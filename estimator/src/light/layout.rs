@@ -60,10 +60,13 @@ impl Default for LayoutOptions {
 pub struct Match {
     /// Indices into the candidate list, A..E.
     pub index: [usize; 5],
-    /// A's distance from its predicted position, pixels (approximate: normalised * f).
+    /// A's distance from its predicted position (the cut light's, when one is cut),
+    /// pixels (approximate: normalised * f).
     pub a_residual_px: f64,
-    /// The rigid pose fit of the five lights.
+    /// The rigid pose fit of the lights (the four whole ones when one is cut).
     pub fit: PnpFit,
+    /// The light (0..5 = A..E) cut by the image border, if one is.
+    pub cut: Option<usize>,
 }
 
 /// The outcome of the search over candidate sets.
@@ -145,19 +148,30 @@ pub fn homography4(from: &[Vector2<f64>; 4], to: &[Vector2<f64>; 4]) -> Option<M
     ))
 }
 
-/// Checks one labelled set; returns A's residual in pixels and the rigid pose fit when
-/// it is plausible. The cheap projective checks run first; the pose fit (whose residual
-/// sees every light, where A's prediction barely depends on the far corners) last.
+/// Checks one labelled set; returns the predicted light's residual in pixels, the rigid
+/// pose fit and the light cut by the image border, if one is, when the set is
+/// plausible. The light the other four predict is A, or the cut light: its centroid is
+/// pulled inwards by up to its radius, so it only has to lie that much nearer, and the
+/// pose is fitted to the four whole lights. The cheap projective checks run first; the
+/// pose fit (whose residual sees every light, where A's prediction barely depends on
+/// the far corners) last.
 pub fn check(
     blobs: &[&Blob; 5],
     normalized: &[Vector2<f64>; 5],
     camera: &Camera,
     target: &Target,
     opt: &LayoutOptions,
-) -> Option<(f64, PnpFit)> {
+) -> Option<(f64, PnpFit, Option<usize>)> {
+    let cut = match blobs.iter().filter(|b| b.at_border).count() {
+        0 => None,
+        1 => blobs.iter().position(|b| b.at_border),
+        _ => return None,
+    };
+    let odd = cut.unwrap_or(0);
+    let whole: Vec<usize> = (0..5).filter(|&k| k != odd).collect();
     let world = target.light_positions();
-    let from = [world[1], world[2], world[3], world[4]];
-    let to = [normalized[1], normalized[2], normalized[3], normalized[4]];
+    let from: [Vector2<f64>; 4] = std::array::from_fn(|i| world[whole[i]]);
+    let to: [Vector2<f64>; 4] = std::array::from_fn(|i| normalized[whole[i]]);
     let h = homography4(&from, &to)?;
     let f = 0.5 * (camera.focal().0 + camera.focal().1);
     // In front of the camera: every light's homogeneous depth positive.
@@ -178,33 +192,40 @@ pub fn check(
     {
         return None;
     }
-    // A where the corners put it.
-    let pa = h * Vector3::new(world[0].x, world[0].y, 1.0);
+    // Light radius each light should show at its depth (lambda = mean column norm).
+    let lambda = 0.5 * (n1 + n2);
+    let expected: [f64; 5] = std::array::from_fn(|k| f * target.lights.radius * lambda / w[k]);
+    // The odd light where the other four put it.
+    let pa = h * Vector3::new(world[odd].x, world[odd].y, 1.0);
     let predicted = Vector2::new(pa.x / pa.z, pa.y / pa.z);
-    let a_res = (predicted - normalized[0]).norm() * f;
+    let a_res = (predicted - normalized[odd]).norm() * f;
     let span = blobs
         .iter()
         .flat_map(|p| blobs.iter().map(move |q| (p.centre - q.centre).norm()))
         .fold(0.0, f64::max);
-    if a_res > opt.a_residual_px + opt.a_residual_rel * span {
+    let pulled = if cut.is_some() { expected[odd] } else { 0.0 };
+    if a_res > opt.a_residual_px + opt.a_residual_rel * span + pulled {
         return None;
     }
-    // Blob sizes against the light radius at each light's depth (lambda = mean column norm).
-    let lambda = 0.5 * (n1 + n2);
-    for (k, b) in blobs.iter().enumerate() {
-        let depth = w[k] / lambda;
-        let expected = f * target.lights.radius / depth;
-        let ratio = b.equivalent_radius() / (expected + opt.blur_px);
+    // Blob sizes against the light radius (a cut light has lost part of its area).
+    for &k in &whole {
+        let ratio = blobs[k].equivalent_radius() / (expected[k] + opt.blur_px);
         if ratio < opt.size_ratio.0 || ratio > opt.size_ratio.1 {
             return None;
         }
     }
-    let pixels: [Point2<f64>; 5] = std::array::from_fn(|k| blobs[k].centre);
+    let trusted = if cut.is_some() {
+        &whole[..]
+    } else {
+        &[0, 1, 2, 3, 4][..]
+    };
+    let world: Vec<Vector2<f64>> = trusted.iter().map(|&k| world[k]).collect();
+    let pixels: Vec<Point2<f64>> = trusted.iter().map(|&k| blobs[k].centre).collect();
     let fit = solve_planar(camera, &world, &pixels)?;
     if !(fit.rms_px <= opt.max_rms_px && fit.max_px <= opt.max_residual_px) {
         return None;
     }
-    Some((a_res, fit))
+    Some((a_res, fit, cut))
 }
 
 /// Tries every five-blob combination of the strongest candidates.
@@ -224,13 +245,14 @@ pub fn search(blobs: &[Blob], camera: &Camera, target: &Target, opt: &LayoutOpti
         let idx = order.map(|k| c[k]);
         let set = idx.map(|i| &blobs[i]);
         let norm = idx.map(|i| normalized[i]);
-        if let Some((res, fit)) = check(&set, &norm, camera, target, opt) {
+        if let Some((res, fit, cut)) = check(&set, &norm, camera, target, opt) {
             count += 1;
             if found.is_none_or(|m| fit.rms_px < m.fit.rms_px) {
                 found = Some(Match {
                     index: idx,
                     a_residual_px: res,
                     fit,
+                    cut,
                 });
             }
         }

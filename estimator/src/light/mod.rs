@@ -3,9 +3,10 @@
 //!
 //! It is the gate of every method: a frame goes on to a pose only when exactly one set
 //! of red blobs is a plausible view of the known light layout. Everything else is a
-//! [`Reason`]: no picture, too few lights, lights cut by the image border, no set that
-//! fits, or two sets that fit (a red object on the floor can mimic a light; the stage
-//! refuses to guess rather than risk a wrong pose).
+//! [`Reason`]: no picture, too few lights, more than one light cut by the image border
+//! (one cut light is labelled and flagged, its centroid left out), no set that fits,
+//! or two sets that fit (a red object on the floor can mimic a light; the stage refuses
+//! to guess rather than risk a wrong pose).
 
 pub mod balance;
 pub mod blob;
@@ -33,9 +34,12 @@ pub struct LightSet {
     pub a_residual_px: f64,
     /// Red blobs that passed the size and shape checks (5 without distractors).
     pub candidates: usize,
-    /// The rigid pose fit of the five lights (perspective-n-point), which the layout
-    /// check already ran.
+    /// The rigid pose fit of the lights (perspective-n-point), which the layout check
+    /// already ran: of the four whole ones when one is cut.
     pub fit: PnpFit,
+    /// The light (0..5 = A..E) the image border cuts, if one does: it was labelled
+    /// from where the other four put it, but its centroid is not a measurement.
+    pub cut: Option<usize>,
 }
 
 /// All thresholds of the light stage.
@@ -109,9 +113,6 @@ impl LightFinder {
         match layout::search(blobs, camera, target, &opt.layout) {
             Search::Found(m) => {
                 let set = m.index.map(|i| &blobs[i]);
-                if set.iter().any(|b| b.at_border) {
-                    return Err(Reason::OutOfView);
-                }
                 Ok(LightSet {
                     pixels: set.map(|b| b.centre),
                     areas: set.map(|b| b.area),
@@ -119,6 +120,7 @@ impl LightFinder {
                     a_residual_px: m.a_residual_px,
                     candidates: blobs.len(),
                     fit: m.fit,
+                    cut: m.cut,
                 })
             }
             Search::Ambiguous => Err(Reason::AmbiguousLights),

@@ -3,8 +3,10 @@
 //! For a pose, every pixel block whose ray lands inside the strip (with a margin) has a
 //! predicted moire phase `Phi_pred` (exact model). The strip is cut into windows about
 //! one moire period long on the target; in each window the brightness is fitted by
-//! least squares with `a + b cos Phi_pred + c sin Phi_pred` (plus the second harmonic
-//! when the window holds a full period, for the gamma-bent triangle wave). The small
+//! least squares with `a + b cos Phi_pred + c sin Phi_pred` (plus the third harmonic
+//! when the window holds a full period: in linear light the moire of two 50 % rulings
+//! is a triangle wave, whose 3rd harmonic, a ninth of the fundamental, is orthogonal
+//! to it only over whole periods, and the windows hold 0.8 to 1.2). The small
 //! residual phase `eps = atan2(-c, b)` is what the true phase exceeds the predicted one
 //! by in that window: the measurement is "absolute phase here = predicted + eps".
 //! Fitting over whole periods of the moire rejects what else the brightness carries
@@ -78,8 +80,8 @@ pub struct WindowPhase {
 pub struct DemodSettings {
     /// Distance kept from the strip's edges, m.
     pub margin: f64,
-    /// Fit the second harmonic as well, when a window holds a full period.
-    pub second_harmonic: bool,
+    /// Fit the third harmonic as well, when a window holds a full period.
+    pub third_harmonic: bool,
     /// Fit the rulings' predicted folded terms (one amplitude per term over the strip)
     /// and remove them; off, their predicted leakage only goes into `leak`.
     pub nuisance: bool,
@@ -147,7 +149,7 @@ pub fn demodulate(
         settings,
         count,
     };
-    if settings.second_harmonic && full_periods {
+    if settings.third_harmonic && full_periods {
         job.run::<5>()
     } else {
         job.run::<3>()
@@ -229,8 +231,8 @@ impl Job<'_, '_> {
                 basis[1] = co;
                 basis[2] = s;
                 if P >= 5 {
-                    basis[3] = co * co - s * s;
-                    basis[4] = 2.0 * s * co;
+                    basis[3] = co * (4.0 * co * co - 3.0);
+                    basis[4] = s * (3.0 - 4.0 * s * s);
                 }
                 let a = &mut acc[k];
                 if nc > 0 {

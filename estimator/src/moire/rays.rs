@@ -106,17 +106,32 @@ impl RayTable {
         Point2::new(bx * self.block as f64 + half, by * self.block as f64 + half)
     }
 
-    /// Sum of the grey (R+G+B) of the pixels of block (bx, by).
+    /// Sum of the linear light (R+G+B, the display gamma undone) of the pixels of block
+    /// (bx, by). In linear light the rulings' terms add to the moire, as the alias
+    /// model ([`super::alias`]) has them; through the gamma they would also mix with
+    /// it, making terms no model predicts (that cost the 0.55 m hover a tenth of its
+    /// fixes and 0.01 degrees of roll).
     #[inline]
     pub fn block_grey(&self, image: &RgbImage, bx: usize, by: usize) -> f64 {
         let b = self.block;
-        let mut sum = 0u32;
+        let lut = linear_levels();
+        let mut sum = 0f32;
         for y in by * b..by * b + b {
             let row = image.row(y);
-            for px in row[3 * bx * b..3 * (bx * b + b)].chunks_exact(3) {
-                sum += px[0] as u32 + px[1] as u32 + px[2] as u32;
+            for &v in &row[3 * bx * b..3 * (bx * b + b)] {
+                sum += lut[v as usize];
             }
         }
         sum as f64
     }
+}
+
+/// Display gamma the frames are assumed to carry (the samples' renderer and the usual
+/// camera encoding; an error of 0.1 in it leaves a mixing a twentieth of the full one).
+pub const GAMMA: f64 = 2.2;
+
+/// Linear light of each 8-bit level, on the 0-255 scale.
+pub fn linear_levels() -> &'static [f32; 256] {
+    static LUT: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    LUT.get_or_init(|| std::array::from_fn(|i| (255.0 * (i as f64 / 255.0).powf(GAMMA)) as f32))
 }

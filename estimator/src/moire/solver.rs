@@ -68,6 +68,10 @@ pub struct MoireConfig {
     pub max_sigma_angle_lens: f64,
     /// Frames further apart than this are not tracked, ns.
     pub track_gap_ns: u64,
+    /// A lens-test chi-square that by itself proves the camera file off. Measured: a
+    /// file a percent off gives 600 to 3200 at 0.3-0.5 m; a right file, through what
+    /// the alias model misses, at most 26.5 over 2300 frames of six render sets.
+    pub decisive_lens_chi2: f64,
 }
 
 impl Default for MoireConfig {
@@ -89,6 +93,7 @@ impl Default for MoireConfig {
             max_sigma_yaw: 0.025f64.to_radians(),
             max_sigma_angle_lens: 0.15f64.to_radians(),
             track_gap_ns: 250_000_000,
+            decisive_lens_chi2: 100.0,
         }
     }
 }
@@ -250,7 +255,7 @@ impl MoireSolver {
     ) -> Vec<WindowPhase> {
         let settings = DemodSettings {
             margin,
-            second_harmonic: true,
+            third_harmonic: true,
             nuisance: self.config.fit_rulings,
         };
         let cam = &self.table_camera;
@@ -328,7 +333,9 @@ impl MoireSolver {
             .light_positions()
             .iter()
             .zip(&obs.lights)
-            .map(|(t, px)| LightObs {
+            .enumerate()
+            .filter(|(k, _)| obs.cut != Some(*k))
+            .map(|(_, (t, px))| LightObs {
                 target: Vector3::new(t.x, t.y, 0.0),
                 pixel: *px,
                 sigma,
@@ -346,7 +353,11 @@ impl MoireSolver {
         {
             return Err(Reason::BadFrame);
         }
-        if obs.lights.iter().any(|p| !cam.contains(p, -0.5)) {
+        let whole = (0..5).filter(|&k| obs.cut != Some(k));
+        if whole
+            .map(|k| obs.lights[k])
+            .any(|p| !cam.contains(&p, -0.5))
+        {
             return Err(Reason::OutOfView);
         }
         let (seed, source) = match reference {
@@ -430,6 +441,18 @@ impl MoireSolver {
             }
         }
         let uncertainty = gate(&self.config, &fit, &total)?;
+        // One frame contradicting the camera file barely is no proof that the file is
+        // off (a ruling term the model misses can mimic a lens error). Until the belief
+        // has adopted a lens of its own, a frame that freed the lens on a contradiction
+        // short of decisive is given only when its roll and pitch, the lens's share
+        // included, are as tight as a held frame's.
+        let tight = uncertainty.attitude[..2]
+            .iter()
+            .all(|s| *s <= self.config.max_sigma_tilt);
+        let decisive = contradiction >= self.config.decisive_lens_chi2;
+        if freed && !self.lens.adopted() && !tight && !decisive {
+            return Err(Reason::WeakFringes);
+        }
         self.fix_camera = fit.camera.clone();
         let mut axis_phase = [0.0; 4];
         let axis = fit.pose.rotation * Vector3::z();
