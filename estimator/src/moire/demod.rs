@@ -21,7 +21,9 @@
 //! ruling's, common to the strip) under a prior of the strength the model gives.
 //! With [`DemodSettings::nuisance`] those are fitted (the windows' own parameters
 //! eliminated) and removed; what they can still do to a window's phase is its `leak`:
-//! small where a term is separable from the moire, large where it is not.
+//! small where a term is separable from the moire, large where it is not. It comes
+//! from the few term amplitudes of the strip, so it is one pattern over the strip's
+//! windows (`leak_vec`), which the joint fit weighs as such ([`super::fit`]).
 
 use super::alias::{local_frequencies, strip_terms, window_terms, Term, MAX_TERMS};
 use super::footprint::Footprint;
@@ -38,12 +40,15 @@ use std::f64::consts::{PI, TAU};
 pub const MAX_WINDOWS: usize = 16;
 
 /// Nuisance columns: a cosine and a sine for each followed term.
-const NC: usize = 2 * MAX_TERMS;
+pub const NC: usize = 2 * MAX_TERMS;
 
-/// Prior on a followed term's strip amplitude, in units of the strip's mean moire
-/// amplitude (the columns are scaled by the predicted relative strength, so the model
-/// says 1; this leaves room for its error).
-const TERM_PRIOR: f64 = 1.5;
+/// Prior on a followed term's strip amplitude, per cosine and sine column, in units of
+/// the strip's mean moire amplitude (the columns are scaled by the predicted relative
+/// strength, so the model says a magnitude of 1 at an unknown phase). Measured in linear
+/// light where the data pin a term (sigma < 0.15), the magnitude is 1.0 to 1.3 (median
+/// 1.08, 3600 terms of the longflight renders); a ring of radius 1.3 has 0.92 per
+/// column, which this Gaussian matches.
+const TERM_PRIOR: f64 = 0.9;
 
 /// Least phase, rad, a term must be able to move some window by to be fitted.
 const MIN_LEAK: f64 = 0.01;
@@ -73,6 +78,15 @@ pub struct WindowPhase {
     /// common to the strip's windows (one amplitude per term and strip), so not to be
     /// averaged down over them. See [`super::alias`].
     pub leak: f64,
+    /// The same as a pattern: the window's phase error from the terms is
+    /// `leak_vec . z` for one `z ~ N(0, I)` common to the strip, so two windows of a
+    /// strip share `leak_vec_k . leak_vec_l` of their errors (`leak` is its norm).
+    pub leak_vec: [f64; NC],
+    /// One-sigma of `residual` from the window's own noise alone, rad, on top of which
+    /// the joint fit takes the leak as correlated over the strip (`sigma` as given by
+    /// [`demodulate`]; the solver floors it and, when it folds the leak into `sigma`,
+    /// keeps this as it is).
+    pub noise: f64,
 }
 
 /// How to cut a strip into windows.
@@ -278,10 +292,13 @@ impl Job<'_, '_> {
         }
         let nc = keep.len();
         let (amps, cov) = self.strip_amplitudes(&acc, &solved, nc);
+        // cov = L L^T: a window's leak pattern is L^T e (see `finish`).
+        let factor = cov.clone().cholesky().map(|c| c.l());
         let mut out = Vec::with_capacity(count);
         for (k, sol) in solved.iter().enumerate() {
             if let Some(sol) = sol {
-                if let Some(w) = self.finish(&acc[k], sol, centre(k), &amps, &cov) {
+                let f = factor.as_ref();
+                if let Some(w) = self.finish(&acc[k], sol, centre(k), &amps, &cov, f) {
                     out.push(w);
                 }
             }
@@ -339,6 +356,7 @@ impl Job<'_, '_> {
         along: f64,
         amps: &DVector<f64>,
         cov: &DMatrix<f64>,
+        factor: Option<&DMatrix<f64>>,
     ) -> Option<WindowPhase> {
         let nc = amps.len();
         // The window's moire parameters with the strip's terms taken out.
@@ -374,10 +392,15 @@ impl Job<'_, '_> {
         // What the terms' amplitudes' uncertainty does to the phase, through the
         // part of each term the window's moire columns take.
         let mut leak2 = 0.0;
+        let mut leak_vec = [0.0; NC];
         if nc > 0 {
             let d = SVector::<f64, P>::from_fn(|i, _| inv[(1, i)] * cb + inv[(2, i)] * cc);
             let e = DVector::from_fn(nc, |j, _| (0..P).map(|i| d[i] * s.cross[(i, j)]).sum());
             leak2 = e.dot(&(cov * &e)) / (amplitude * amplitude);
+            if let Some(l) = factor {
+                let v = l.transpose() * &e / amplitude;
+                leak_vec[..nc].copy_from_slice(v.as_slice());
+            }
         }
         let ray = a.ray / a.n as f64;
         let dir = self.pose.rotation * Vector3::new(ray.x, ray.y, 1.0);
@@ -393,6 +416,8 @@ impl Job<'_, '_> {
             count: a.n,
             along,
             leak: leak2.sqrt(),
+            leak_vec,
+            noise: var_phase.sqrt(),
         })
     }
 }
@@ -505,6 +530,7 @@ pub fn widen_for_contamination(windows: &mut [WindowPhase]) {
     if extra2 > 0.0 {
         for w in windows.iter_mut() {
             w.sigma = (w.sigma * w.sigma + extra2).sqrt();
+            w.noise = (w.noise * w.noise + extra2).sqrt();
         }
     }
 }
@@ -528,6 +554,8 @@ mod tests {
                 count: 100,
                 along: 0.01 * k as f64,
                 leak: 0.0,
+                leak_vec: [0.0; NC],
+                noise: 0.02,
             })
             .collect()
     }

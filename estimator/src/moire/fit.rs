@@ -14,10 +14,15 @@
 //! would move with the lens. That is what tests the camera file against each frame and
 //! what the solver accumulates to learn the lens.
 //!
+//! A strip's windows share the error the rulings' folded terms leave ([`super::demod`]):
+//! their rows are decorrelated with that covariance before they enter the normal
+//! equations, so a term that can only shift a strip's phase as a whole costs the fit
+//! that one combination, not every window's weight.
+//!
 //! Parameters are increments: position (m), rotation `R = R0 Exp(w)` (camera frame,
 //! rad), then the lens offsets ([`super::lens`]). All Jacobian columns are analytic.
 
-use super::demod::WindowPhase;
+use super::demod::{WindowPhase, NC};
 use super::lens::{pixel_derivative, ray_derivative, with_offsets, LensPrior};
 use super::model::StripModel;
 use crate::camera::Camera;
@@ -158,23 +163,24 @@ impl Problem<'_> {
             };
             let nn = Vector3::new(n.x, n.y, 1.0);
             let (phi, grad) = self.strips[w.strip].phase_and_gradient(&(rot * nn))?;
-            r[row] = (phi - meas) / w.sigma;
+            r[row] = (phi - meas) / w.noise;
             if cols > 0 {
                 let a = rt * grad;
                 let drot = nn.cross(&a);
                 for k in 0..3 {
-                    j[(row, 3 + k)] = drot[k] / w.sigma;
+                    j[(row, 3 + k)] = drot[k] / w.noise;
                 }
                 if lens_cols {
                     let dn = ray_derivative(&cam, scale, n)?;
                     let dl = Vector2::new(a.x, a.y).transpose() * dn;
                     for k in 0..4 {
-                        j[(row, 6 + k)] = dl[k] / w.sigma;
+                        j[(row, 6 + k)] = dl[k] / w.noise;
                     }
                 }
             }
             row += 1;
         }
+        self.whiten(&mut r, &mut j, 2 * self.lights.len())?;
         if let (true, Some(p)) = (prior, &self.lens) {
             // r = U (x - mean) with U^T U the information: |r|^2 is the prior's chi-square.
             let u = p.information.cholesky()?.l().transpose();
@@ -189,6 +195,48 @@ impl Problem<'_> {
             }
         }
         Some((r, j))
+    }
+
+    /// Decorrelates each strip's window rows (from `first` on): with the leak patterns
+    /// `G` (rows `leak_vec / noise`) the normalised rows have covariance `I + G G^T`;
+    /// multiplying them by `L^-1` (`L L^T` that covariance) makes them independent with
+    /// unit variance, so the sum of squares is the exact chi-square. `None` if a
+    /// covariance is not positive definite (it always is: `I` plus a Gram matrix).
+    fn whiten(&self, r: &mut DVector<f64>, j: &mut DMatrix<f64>, first: usize) -> Option<()> {
+        for s in 0..self.strips.len() {
+            let idx: Vec<usize> = (0..self.windows.len())
+                .filter(|&k| self.windows[k].strip == s)
+                .collect();
+            let leaky = idx
+                .iter()
+                .any(|&k| self.windows[k].leak_vec.iter().any(|v| *v != 0.0));
+            if !leaky {
+                continue;
+            }
+            let n = idx.len();
+            let g = DMatrix::from_fn(n, NC, |a, c| {
+                let w = &self.windows[idx[a]];
+                w.leak_vec[c] / w.noise
+            });
+            let l = (DMatrix::identity(n, n) + &g * g.transpose())
+                .cholesky()?
+                .l();
+            let rs = DVector::from_fn(n, |a, _| r[first + idx[a]]);
+            let rs = l.solve_lower_triangular(&rs)?;
+            for (a, &k) in idx.iter().enumerate() {
+                r[first + k] = rs[a];
+            }
+            if j.nrows() > 0 {
+                let js = DMatrix::from_fn(n, j.ncols(), |a, c| j[(first + idx[a], c)]);
+                let js = l.solve_lower_triangular(&js)?;
+                for (a, &k) in idx.iter().enumerate() {
+                    for c in 0..j.ncols() {
+                        j[(first + k, c)] = js[(a, c)];
+                    }
+                }
+            }
+        }
+        Some(())
     }
 
     fn cols(&self) -> usize {
@@ -346,6 +394,25 @@ mod tests {
     use super::*;
     use crate::target::Target;
 
+    /// The fit problem with the lens held at `file`, whose rays the windows carry.
+    fn held<'a>(
+        file: &'a Camera,
+        strips: &'a [StripModel],
+        lights: &'a [LightObs],
+        windows: &'a [WindowPhase],
+        measured: &'a [f64],
+    ) -> Problem<'a> {
+        Problem {
+            base_camera: file,
+            strips,
+            lights,
+            windows,
+            measured,
+            lens: None,
+            table_rays: true,
+        }
+    }
+
     /// Lights and window phases exactly as a camera `true_offsets` away from the file
     /// sees them from `pose`, expressed in the file camera's pixels.
     fn observe(true_offsets: Vector4<f64>, pose: &Pose) -> (Vec<LightObs>, Vec<WindowPhase>) {
@@ -387,6 +454,8 @@ mod tests {
                     count: 100,
                     along,
                     leak: 0.0,
+                    leak_vec: [0.0; crate::moire::demod::NC],
+                    noise: 0.02,
                 });
             }
         }
@@ -406,15 +475,7 @@ mod tests {
             centre_px: 8.0,
             k1: 0.01,
         };
-        let mut problem = Problem {
-            base_camera: &file,
-            strips: &strips,
-            lights: &lights,
-            windows: &windows,
-            measured: &measured,
-            lens: None,
-            table_rays: true,
-        };
+        let mut problem = held(&file, &strips, &lights, &windows, &measured);
         let start = Pose::from_rpy(Vector3::new(0.101, 0.129, 0.424), 0.062, -0.041, 0.2);
         // Held to the file, the fit is millimetres off and its residuals show it.
         let held = problem.solve(&start, 30).unwrap();
@@ -450,5 +511,50 @@ mod tests {
             free.pose.angle_to(&truth)
         );
         assert!(free.chi2 < 1.0, "{}", free.chi2);
+    }
+    #[test]
+    fn correlated_leak_gives_the_exact_chi_square() {
+        // Strip 2's eight windows all carry a common offset of 0.3 rad, as a term that
+        // shifts the whole strip would leave, and a leak pattern that says exactly that
+        // (0.3 rad, common to them). Everything else is exact.
+        let pose = Pose::from_rpy(Vector3::new(0.1, 0.14, 0.5), 0.02, -0.01, 0.3);
+        let (lights, mut windows) = observe(Vector4::zeros(), &pose);
+        let mut measured: Vec<f64> = windows.iter().map(|w| w.predicted).collect();
+        for (w, m) in windows.iter_mut().zip(&mut measured) {
+            if w.strip == 2 {
+                w.leak_vec[0] = 0.3;
+                *m += 0.3;
+            }
+        }
+        let file = Camera::default_eyecam();
+        let strips = StripModel::of_target(&Target::default_thesis());
+        let problem = held(&file, &strips, &lights, &windows, &measured);
+        let state = State {
+            position: pose.position,
+            rotation: pose.rotation,
+            lens: Vector4::zeros(),
+        };
+        let chi2 = |p: &Problem| p.evaluate(&state, 0, false).unwrap().0.norm_squared();
+        // Under C = 0.02^2 I + 0.3^2 1 1^T the offset's chi-square is
+        // n 0.3^2 / (0.02^2 + n 0.3^2) (Sherman-Morrison on the ones), n = 8.
+        let expected = 8.0 * 0.09 / (0.0004 + 8.0 * 0.09);
+        assert!(
+            (chi2(&problem) - expected).abs() < 1e-6,
+            "{}",
+            chi2(&problem)
+        );
+        // Without the pattern the same offset costs 8 (0.3 / 0.02)^2 = 1800.
+        let plain: Vec<WindowPhase> = windows
+            .iter()
+            .map(|w| WindowPhase {
+                leak_vec: [0.0; NC],
+                ..*w
+            })
+            .collect();
+        let problem = Problem {
+            windows: &plain,
+            ..problem
+        };
+        assert!((chi2(&problem) - 1800.0).abs() < 1e-6);
     }
 }

@@ -162,6 +162,8 @@ mod tests {
             count: 50,
             along: 0.0,
             leak: 0.0,
+            leak_vec: [0.0; crate::moire::demod::NC],
+            noise: 0.03,
         }
     }
 

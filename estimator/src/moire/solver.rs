@@ -2,9 +2,11 @@
 //!
 //! Per frame: coarse windows against the seed pose (the lights' pose, or the reference
 //! on a seeded acquisition) -> fit lights + coarse -> fine windows against that pose
-//! (the rulings' folded terms the pose predicts removed, each window's sigma taking
-//! what they can still do, in full since it is common to the strip's windows, and
-//! what the windows' amplitudes say they carry besides the moire) -> fit lights + coarse + fine with the lens in use held -> the lens test:
+//! (the rulings' folded terms the pose predicts removed; what they can still do is
+//! common to a strip's windows, and the joint fit takes it as the correlated pattern
+//! it is; each window's sigma also takes what the windows' amplitudes say they carry
+//! besides the moire) -> fit lights + coarse + fine with the lens in use held -> the
+//! lens test:
 //! does this frame alone contradict the lens in use by more than its noise
 //! ([`super::learn`])? If so, the pose comes from a fit that frees the lens under all
 //! that was learnt of it, and its uncertainty includes the lens's -> the lights' noise
@@ -16,7 +18,7 @@
 //! moved less than pi since the previous fix (so frame-to-frame unwrapping agrees with
 //! the ladder) are `Tracked`.
 
-use super::demod::{demodulate, widen_for_contamination, DemodSettings, WindowPhase};
+use super::demod::{demodulate, widen_for_contamination, DemodSettings, WindowPhase, NC};
 use super::fit::{FitResult, LensEvidence, LightObs, Problem};
 use super::integers::check_strip;
 use super::learn::{evidence, LensBelief, LensConfig};
@@ -48,6 +50,9 @@ pub struct MoireConfig {
     pub fit_rulings: bool,
     /// Weight of the predicted ruling leakage in a window's phase sigma (0: ignored).
     pub leak_scale: f64,
+    /// The joint fit takes the leakage as the pattern it is over a strip's windows (a
+    /// correlated covariance) instead of inflating every window by all of it.
+    pub correlated_leak: bool,
     /// How the camera file is trusted, tested and learnt from the frames.
     pub lens: LensConfig,
     /// Largest fine-strip mean residual against the lights + coarse prediction, rad.
@@ -84,6 +89,7 @@ impl Default for MoireConfig {
             lens: LensConfig::default(),
             fit_rulings: true,
             leak_scale: 1.0,
+            correlated_leak: true,
             fine_limit: 2.0,
             coarse_limit: 1.2,
             max_lights_rms_px: 1.0,
@@ -266,9 +272,21 @@ impl MoireSolver {
                 let n = ws.len();
                 for w in &mut ws {
                     // The window's own noise, and what the rulings' folded terms the
-                    // pose predicts there can do to it (`super::alias`).
+                    // pose predicts there can do to it (`super::alias`): in `sigma`
+                    // in full (common to the strip's windows, for the checks that
+                    // average them), and for the joint fit as a pattern correlated
+                    // over the strip, or, without `correlated_leak`, folded into
+                    // `noise` the same way.
                     let own = w.sigma.max(self.config.phase_sigma_floor);
-                    w.sigma = own.hypot(self.config.leak_scale * w.leak * (n as f64).sqrt());
+                    let scale = self.config.leak_scale;
+                    w.sigma = own.hypot(scale * w.leak * (n as f64).sqrt());
+                    if self.config.correlated_leak {
+                        w.noise = own;
+                        w.leak_vec.iter_mut().for_each(|v| *v *= scale);
+                    } else {
+                        w.noise = w.sigma;
+                        w.leak_vec = [0.0; NC];
+                    }
                 }
                 widen_for_contamination(&mut ws);
                 out.extend(ws);
