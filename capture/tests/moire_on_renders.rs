@@ -1,9 +1,10 @@
 //! The `moire` method on frames rendered here, in the conditions the held-out sets are
 //! judged in: roll and pitch to 30 degrees across 0.3-0.9 m, faulted frames with a
 //! blackout while the camera moves, a target whose layers are misaligned (calibrated
-//! from part of the recording against the truth), and a camera file a percent off.
-//! Every check is against the renderer's truth, with no reference given to the
-//! estimator. Small enough for CI: about 130 frames in all (run it in release mode).
+//! from part of the recording against the truth), a camera file a percent off, a hover
+//! at the height where the fine ruling folds onto the moire, and a light cut by the
+//! image border. Every check is against the renderer's truth, with no reference given to the
+//! estimator. Small enough for CI: about 250 frames in all (run it in release mode).
 //!
 //! Bars (the issue's): X, Y, Z within 0.5 mm, roll and pitch within 0.03 degrees, yaw
 //! within 0.05 degrees (0.3 degrees with the camera file off), no pose on a faulted frame
@@ -246,7 +247,7 @@ fn faults_and_a_blackout_while_moving_give_no_wrong_pose() {
         "{} re-acquisitions",
         t.reacquisitions
     );
-    assert_bars(&t, "faults and blackouts", BARS, 0.8);
+    assert_bars(&t, "faults and blackouts", BARS, 0.9);
 }
 
 #[test]
@@ -334,7 +335,34 @@ fn a_camera_file_a_percent_off_keeps_the_position() {
         .with_intrinsics((fx * 1.01, fy * 1.01), (cu * 1.01, cv * 0.99), d)
         .unwrap();
     let t = estimate(&scenario, &shots, off, Target::default_thesis());
-    assert_bars(&t, "camera file 1 % off", [0.3, 0.3, 0.3], 0.8);
+    assert_bars(&t, "camera file 1 % off", [0.3, 0.3, 0.3], 0.9);
+}
+
+#[test]
+fn a_hover_where_the_fine_ruling_folds_onto_the_moire_meets_the_bars() {
+    // The hardest case of the renders: a hover at 0.55 m with the rulings along the
+    // pixel rows, where the fine ruling (0.95 cycles a pixel) folds onto the moire. The
+    // rulings' terms are then only partly separable within a frame; the fit takes what
+    // is left as correlated over each strip and refuses frames it leaves too loose.
+    // Measured: 112/120 valid, roll within 0.026 degrees.
+    let (scenario, shots) = render(
+        r#"
+        seed = 5
+        frames = 120
+        [motion]
+        kind = "hover"
+        centre = [0.1075, 0.1397, 0.55]
+        sway = [0.02, 0.02, 0.01]
+        tilt = 0.06
+        "#,
+    );
+    let t = estimate(
+        &scenario,
+        &shots,
+        Camera::default_eyecam(),
+        Target::default_thesis(),
+    );
+    assert_bars(&t, "hover at the fold height", BARS, 0.85);
 }
 
 #[test]
