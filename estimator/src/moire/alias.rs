@@ -34,13 +34,20 @@ pub const SUBSAMPLES: usize = 4;
 /// Pixel-rate Gaussian blur of the image formation assumed, px.
 pub const BLUR_SIGMA_PX: f64 = 0.55;
 /// Most terms followed per strip (those most able to pass for moire). Each carries a
-/// free amplitude over the strip, so more of them loosen every window: with six the
-/// 0.55 m hover refuses a quarter more frames for no accuracy the bars need.
-pub const MAX_TERMS: usize = 4;
+/// free amplitude over the strip; their leakage enters the fit as one correlated
+/// pattern a strip, so a term the data cannot separate costs one combination of the
+/// strip's windows, not their weight. Eight gave the same fixes as six on the render
+/// sets (within a frame in a thousand) for 0.1 ms more a frame at 640x480.
+pub const MAX_TERMS: usize = 6;
 /// Terms passed weaker than this (relative to the moire) are not followed.
 const MIN_AMPLITUDE: f64 = 0.004;
-/// Highest ruling harmonic considered.
-const MAX_HARMONIC: i32 = 5;
+/// Highest ruling harmonic considered. High harmonics are weak (1/k) but the 4 x 4
+/// point grid passes whole whatever lands near a multiple of 4 cycles a pixel: at
+/// 0.65 m heading 117 degrees, the top ruling's 7th and 9th harmonics times the
+/// bottom's fundamental (8 f_top + f_moire, 8 f_top = (-4, -8) cycles a pixel) pass
+/// at 0.11 to 0.14 of the moire onto its frequency, and moved windows by 0.15 to 0.29
+/// rad while 5 was the limit.
+pub const MAX_HARMONIC: i32 = 13;
 
 /// One ruling term: phase `top * rho + bottom * Phi`, and how strongly the image
 /// formation passes it relative to the moire.
@@ -224,6 +231,23 @@ mod tests {
             .position(|t| (t.top, t.bottom) == (1, 0))
             .unwrap();
         assert!(top < MAX_TERMS && terms[top].potential > 0.5 * terms[top].amplitude);
+    }
+
+    #[test]
+    fn high_harmonics_on_the_grid_lattice_pass_onto_the_moire() {
+        // 0.65 m, heading 117 degrees: the top ruling at (-0.5, -1.0) cycles a pixel,
+        // 8 times that on the 4-per-pixel sample lattice. The top ruling's 7th
+        // harmonic times the bottom's fundamental (order 8 on the top) passes the grid
+        // whole and lands next to the moire: the term most able to pass for it.
+        let top = Vector2::new(-0.4995, -1.0010);
+        let moire = Vector2::new(-0.0214, -0.0429);
+        let terms = window_terms(top, moire, 2);
+        let t = terms[0];
+        assert_eq!((t.top.abs(), t.bottom), (8, 1), "{terms:?}");
+        assert!(
+            t.amplitude > 0.1 && t.potential > 0.5 * t.amplitude,
+            "{t:?}"
+        );
     }
 
     #[test]

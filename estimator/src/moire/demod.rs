@@ -220,6 +220,16 @@ impl Job<'_, '_> {
         let terms = strip_terms(&per_window);
         let nc = 2 * terms.len();
         let ruling = TAU / strip.wavelength;
+        let max_top = terms
+            .iter()
+            .map(|t| t.top.unsigned_abs())
+            .max()
+            .unwrap_or(0);
+        let max_bottom = terms
+            .iter()
+            .map(|t| t.bottom.unsigned_abs())
+            .max()
+            .unwrap_or(0);
         let mut acc = [Acc::<P>::new(); MAX_WINDOWS];
         for (by, span) in footprint.rows() {
             for bx in span {
@@ -252,12 +262,19 @@ impl Job<'_, '_> {
                 if nc > 0 {
                     // Each term's phase here: the top ruling's times its order plus
                     // the moire's times the bottom ruling's order.
+                    // The phasors by integer powers of e^(i rho) and e^(i Phi): one
+                    // sin_cos a block instead of one a term.
                     let rho = ruling * (along - strip.start);
+                    let top_pow = powers((rho.cos(), rho.sin()), max_top);
+                    let bottom_pow = powers((co, s), max_bottom);
                     let mut v = [0.0; NC];
                     for (j, t) in terms.iter().enumerate() {
-                        let (st, ct) = (t.top as f64 * rho + t.bottom as f64 * phi).sin_cos();
-                        v[2 * j] = ct;
-                        v[2 * j + 1] = st;
+                        let (ca, sa) = top_pow[t.top.unsigned_abs() as usize];
+                        let sa = if t.top < 0 { -sa } else { sa };
+                        let (cb, sb) = bottom_pow[t.bottom.unsigned_abs() as usize];
+                        let sb = if t.bottom < 0 { -sb } else { sb };
+                        v[2 * j] = ca * cb - sa * sb;
+                        v[2 * j + 1] = sa * cb + ca * sb;
                     }
                     for i in 0..nc {
                         a.cross[i] += basis * v[i];
@@ -420,6 +437,22 @@ impl Job<'_, '_> {
             noise: var_phase.sqrt(),
         })
     }
+}
+
+/// Most harmonic order of a term's phase on either ruling ([`super::alias`]'s terms
+/// reach twice its highest harmonic on the top ruling).
+const MAX_ORDER: usize = 32;
+const _: () = assert!(2 * super::alias::MAX_HARMONIC as usize <= MAX_ORDER);
+
+/// `(cos k x, sin k x)` for k = 0..=n (n at most [`MAX_ORDER`]) from `(cos x, sin x)`.
+#[inline]
+fn powers(unit: (f64, f64), n: u32) -> [(f64, f64); MAX_ORDER + 1] {
+    let mut out = [(1.0, 0.0); MAX_ORDER + 1];
+    for k in 1..=(n as usize).min(MAX_ORDER) {
+        let (c, s) = out[k - 1];
+        out[k] = (c * unit.0 - s * unit.1, s * unit.0 + c * unit.1);
+    }
+    out
 }
 
 /// The term columns (cosine and sine of a term together) that could move some
