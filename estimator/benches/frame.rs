@@ -8,6 +8,10 @@
 //! 1920x1080 (16:9) as the 1920x1440 frame cropped to the 1080 rows around the target,
 //! its camera's principal point moved up by the rows cut away.
 //!
+//! With the samples present, `moire/terms-static-14` is a frame whose rulings' terms
+//! reach the moire, so the solver demodulates its fine strips twice: the slowest path
+//! of a good frame.
+//!
 //! Criterion prints the median; p99 comes from our own sample of per-call times.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -18,16 +22,20 @@ use std::hint::black_box;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+/// A shared sample frame and its true pose, when the samples are present.
+fn sample(set: &str, frame: u64) -> Option<(RgbFrame, Pose)> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/samples")
+        .join(set);
+    let img = read_png(&dir.join(format!("frames/{frame:06}.png"))).ok()?;
+    let truth = read_truth(&dir.join("truth.csv")).ok()?;
+    Some((img, truth.iter().find(|t| t.frame == frame)?.pose))
+}
+
 /// A sample frame and its true pose, or a frame drawn from a known pose.
 fn frame(camera: &Camera, target: &Target) -> (RgbFrame, Pose, &'static str) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/samples/flight");
-    if let (Ok(img), Ok(truth)) = (
-        read_png(&dir.join("frames/000040.png")),
-        read_truth(&dir.join("truth.csv")),
-    ) {
-        if let Some(t) = truth.iter().find(|t| t.frame == 40) {
-            return (img, t.pose, "sample flight/000040");
-        }
+    if let Some((img, pose)) = sample("flight", 40) {
+        return (img, pose, "sample flight/000040");
     }
     let pose = Pose::from_rpy(Vector3::new(0.1075, 0.1397, 0.55), 0.05, -0.03, 0.2);
     let (w, h) = (camera.width() as usize, camera.height() as usize);
@@ -154,6 +162,23 @@ fn bench(c: &mut Criterion) {
     let target = Target::default_thesis();
     let (img, truth, source) = frame(&camera, &target);
     println!("frame: {source}");
+    // A frame whose rulings' terms reach the moire (0.05 rad of leak): the solver
+    // demodulates its fine strips a second time, the slowest path of a good frame.
+    if let Some((folded, pose)) = sample("static", 14) {
+        let est = Estimator::new(
+            camera.clone(),
+            target.clone(),
+            Method::Moire,
+            EstimatorOptions::default(),
+        );
+        bench_one(
+            c,
+            "frame_to_pose/moire/terms-static-14",
+            est,
+            &folded,
+            &pose,
+        );
+    }
     for method in Method::ALL {
         let est = Estimator::new(
             camera.clone(),

@@ -99,6 +99,7 @@ impl Calibrator {
             margin: self.margin + 0.75 * footprint,
             third_harmonic: true,
             nuisance: false,
+            terms: true,
         };
         let mut added = 0;
         for (i, s) in self.strips.iter().enumerate() {

@@ -73,27 +73,52 @@ fn coefficient(k: i32) -> f64 {
 
 /// The (top, bottom, relative amplitude) of every term, one of each conjugate pair,
 /// the moire and its own harmonics left out (they are low-frequency by nature).
-fn all_terms() -> Vec<(i32, i32, f64)> {
-    let mut out = Vec::new();
-    for m in -MAX_HARMONIC..=MAX_HARMONIC {
-        for n in 0..=MAX_HARMONIC {
-            let amp = coefficient(m) * coefficient(n);
-            if amp == 0.0 || (n == 0 && m <= 0) || m + n == 0 {
-                continue;
+fn all_terms() -> &'static [(i32, i32, f64)] {
+    static TERMS: std::sync::OnceLock<Vec<(i32, i32, f64)>> = std::sync::OnceLock::new();
+    TERMS.get_or_init(|| {
+        let mut out = Vec::new();
+        for m in -MAX_HARMONIC..=MAX_HARMONIC {
+            for n in 0..=MAX_HARMONIC {
+                let amp = coefficient(m) * coefficient(n);
+                if amp == 0.0 || (n == 0 && m <= 0) || m + n == 0 {
+                    continue;
+                }
+                out.push((m + n, n, amp));
             }
-            out.push((m + n, n, amp));
         }
+        out
+    })
+}
+
+/// The nearest integer (ties to even) of a frequency: adding and removing 1.5 * 2^52
+/// rounds in the FPU, where `f64::round` is a library call on the baseline x86-64
+/// target and the term search folds hundreds of frequencies a window.
+#[inline]
+fn nearest(x: f64) -> f64 {
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    if x.abs() < 1e15 {
+        (x + SHIFT) - SHIFT
+    } else {
+        x.round()
     }
-    out
 }
 
 /// Response of an average of `s` point samples spread evenly over one unit, at `f`
-/// cycles a unit (signed).
+/// cycles a unit (signed): the Dirichlet kernel `sin(pi f) / (s sin(pi f / s))`,
+/// `(-1)^(k (s - 1))` where `f` is the multiple `k s` (the samples then all agree).
 fn grid_response(s: usize, f: f64) -> f64 {
-    (0..s)
-        .map(|i| (TAU * f * ((i as f64 + 0.5) / s as f64 - 0.5)).cos())
-        .sum::<f64>()
-        / s as f64
+    let sf = s as f64;
+    let den = sf * (PI * f / sf).sin();
+    if den.abs() > 1e-9 {
+        (PI * f).sin() / den
+    } else {
+        let k = (f / sf).round() as i64;
+        if (k * (s as i64 - 1)) % 2 == 0 {
+            1.0
+        } else {
+            -1.0
+        }
+    }
 }
 
 /// Response of the whole image formation and block summing to a sinusoid of `f`
@@ -101,7 +126,7 @@ fn grid_response(s: usize, f: f64) -> f64 {
 pub fn response(f: Vector2<f64>, block: usize) -> f64 {
     let mut r = 1.0;
     for x in [f.x, f.y] {
-        let folded = x - x.round();
+        let folded = x - nearest(x);
         r *= grid_response(SUBSAMPLES, x);
         r *= (-2.0 * (PI * BLUR_SIGMA_PX * folded).powi(2)).exp();
         r *= grid_response(block, folded * block as f64);
@@ -141,10 +166,10 @@ pub fn local_frequencies(
 /// Where a sinusoid of `f` cycles a pixel lands once sampled every pixel and then
 /// every block of `block` pixels.
 pub fn folded(f: Vector2<f64>, block: usize) -> Vector2<f64> {
-    let b = block as f64;
+    let (b, inv_b) = (block as f64, 1.0 / block as f64);
     f.map(|x| {
-        let px = x - x.round();
-        px - (px * b).round() / b
+        let px = x - nearest(x);
+        px - nearest(px * b) * inv_b
     })
 }
 
@@ -153,22 +178,26 @@ pub fn folded(f: Vector2<f64>, block: usize) -> Vector2<f64> {
 pub fn window_terms(top: Vector2<f64>, moire: Vector2<f64>, block: usize) -> Vec<Term> {
     let own = response(moire, block).max(1e-6);
     let fm = folded(moire, block);
-    let scale = moire.norm().max(1e-6);
+    let inv_scale2 = 1.0 / moire.norm_squared().max(1e-12);
     let mut out: Vec<Term> = all_terms()
-        .into_iter()
-        .map(|(t, b, amp)| {
+        .iter()
+        .filter_map(|&(t, b, amp)| {
             let f = top * t as f64 + moire * b as f64;
-            let amplitude = amp * response(f, block) / own;
             let ff = folded(f, block);
-            let r = (ff - fm).norm().min((ff + fm).norm()) / scale;
-            Term {
+            let r2 = (ff - fm).norm_squared().min((ff + fm).norm_squared()) * inv_scale2;
+            // The response is at most 1: a term that could not reach MIN_AMPLITUDE
+            // of potential even passed whole is not worth its trigonometry.
+            if amp < MIN_AMPLITUDE * own * (1.0 + r2) {
+                return None;
+            }
+            let amplitude = amp * response(f, block) / own;
+            (amplitude >= MIN_AMPLITUDE).then_some(Term {
                 top: t,
                 bottom: b,
                 amplitude,
-                potential: amplitude / (1.0 + r * r),
-            }
+                potential: amplitude / (1.0 + r2),
+            })
         })
-        .filter(|t| t.amplitude >= MIN_AMPLITUDE)
         .collect();
     out.sort_by(|a, b| b.potential.total_cmp(&a.potential));
     out
@@ -213,6 +242,15 @@ mod tests {
     }
 
     #[test]
+    fn nearest_rounds_like_round_away_from_ties() {
+        for x in [
+            0.0, 0.3, -0.3, 0.7, -0.7, 1.49, -1.51, 3.94, -7.2, 12345.6, 1e16,
+        ] {
+            assert_eq!(nearest(x), x.round(), "{x}");
+        }
+    }
+
+    #[test]
     fn folding_puts_the_fine_ruling_at_0_55_m_on_the_moire() {
         // 0.95 cycles a pixel lands at -0.05 (the moire's conjugate at 0.0475); one at
         // 0.3 cycles a pixel folds at the 2-pixel block rate to -0.2, far from it. The
@@ -253,6 +291,22 @@ mod tests {
     #[test]
     fn terms_have_the_square_waves_amplitudes() {
         let t = all_terms();
+        // The sample grid's response, closed form against the plain average.
+        for (n, f) in [
+            (4usize, 0.3),
+            (4, 0.95),
+            (2, -1.0),
+            (4, 4.0),
+            (4, 2.0),
+            (3, 3.0),
+            (2, 0.1),
+        ] {
+            let direct = (0..n)
+                .map(|i| (TAU * f * ((i as f64 + 0.5) / n as f64 - 0.5)).cos())
+                .sum::<f64>()
+                / n as f64;
+            assert!((grid_response(n, f) - direct).abs() < 1e-9, "{n} {f}");
+        }
         // Top ruling alone: (m, n) = (1, 0), pi / 2 times the moire.
         assert!(t.contains(&(1, 0, PI / 2.0)));
         // Sum term (1, 1): as strong as the moire; (3, -1) a third of it.

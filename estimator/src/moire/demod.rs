@@ -99,6 +99,9 @@ pub struct DemodSettings {
     /// Fit the rulings' predicted folded terms (one amplitude per term over the strip)
     /// and remove them; off, their predicted leakage only goes into `leak`.
     pub nuisance: bool,
+    /// Follow the rulings' terms at all; off, a plain moire fit (a first look at a pose
+    /// still to be refined, at a fraction of the cost).
+    pub terms: bool,
 }
 
 /// Per-window sums of the moire normal equations.
@@ -211,12 +214,18 @@ impl Job<'_, '_> {
         // The rulings' terms this strip's windows pass, predicted at their centres.
         let across = 0.5 * (strip.band[0] + strip.band[1]);
         let per_window: Vec<Vec<Term>> = (0..count)
+            .filter(|_| settings.terms)
             .map(|k| {
                 local_frequencies(self.camera, self.pose, strip, centre(k), across)
                     .map(|(t, m)| window_terms(t, m, self.table.block()))
                     .unwrap_or_default()
             })
             .collect();
+        let per_window = if settings.terms {
+            per_window
+        } else {
+            vec![Vec::new(); count]
+        };
         let terms = strip_terms(&per_window);
         let nc = 2 * terms.len();
         let ruling = TAU / strip.wavelength;

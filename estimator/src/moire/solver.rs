@@ -73,6 +73,11 @@ pub struct MoireConfig {
     pub max_sigma_angle_lens: f64,
     /// Frames further apart than this are not tracked, ns.
     pub track_gap_ns: u64,
+    /// Demodulate the fine strips again against the joint fit's pose and refit, when
+    /// some window's leak exceeds `redemodulate_leak` (rad): without ruling terms that
+    /// could move a window, the second pass would measure the same phases.
+    pub redemodulate: bool,
+    pub redemodulate_leak: f64,
     /// A lens-test chi-square that by itself proves the camera file off. Measured: a
     /// file a percent off gives 600 to 3200 at 0.3-0.5 m; a right file, through what
     /// the alias model misses, at most 26.5 over 2300 frames of six render sets.
@@ -99,6 +104,8 @@ impl Default for MoireConfig {
             max_sigma_yaw: 0.025f64.to_radians(),
             max_sigma_angle_lens: 0.15f64.to_radians(),
             track_gap_ns: 250_000_000,
+            redemodulate: true,
+            redemodulate_leak: 0.005,
             decisive_lens_chi2: 100.0,
         }
     }
@@ -107,6 +114,8 @@ impl Default for MoireConfig {
 /// The fit a frame's pose comes from, with what the lens test found.
 struct Final {
     fit: FitResult,
+    /// The pose of the fit with the lens in use held (`fit`'s own unless freed).
+    held_pose: Pose,
     /// Pose covariance with the lens's uncertainty included.
     total: Matrix6<f64>,
     contradiction: f64,
@@ -258,11 +267,13 @@ impl MoireSolver {
         pose: &Pose,
         pitch: Option<Pitch>,
         margin: f64,
+        terms: bool,
     ) -> Vec<WindowPhase> {
         let settings = DemodSettings {
             margin,
             third_harmonic: true,
             nuisance: self.config.fit_rulings,
+            terms,
         };
         let cam = &self.table_camera;
         let mut out = Vec::new();
@@ -391,7 +402,13 @@ impl MoireSolver {
         let mut pose = seed;
         let mut windows = Vec::new();
         if has_coarse {
-            windows = self.demod_all(obs, &seed, Some(Pitch::Coarse), self.config.seed_margin);
+            windows = self.demod_all(
+                obs,
+                &seed,
+                Some(Pitch::Coarse),
+                self.config.seed_margin,
+                true,
+            );
             for (i, s) in self.strips.iter().enumerate() {
                 if s.pitch == Pitch::Coarse {
                     check_strip(&mut windows, i, self.config.coarse_limit, 1.0)?;
@@ -412,7 +429,7 @@ impl MoireSolver {
         }
         // 2. Fine integers against the lights + coarse pose.
         let margin = self.refined_margin(&pose);
-        let mut fine = self.demod_all(obs, &pose, Some(Pitch::Fine), margin);
+        let mut fine = self.demod_all(obs, &pose, Some(Pitch::Fine), margin, true);
         for (i, s) in self.strips.iter().enumerate() {
             if s.pitch == Pitch::Fine {
                 check_strip(&mut fine, i, self.config.fine_limit, 1.0)?;
@@ -423,6 +440,28 @@ impl MoireSolver {
         // noise from that fit's own residuals (the lens settled), refitting if the
         // lights prove noisier than the light stage's fit said.
         let mut fin = self.final_fit(&lights, &windows, &pose)?;
+        let leaky = windows
+            .iter()
+            .any(|w| w.leak > self.config.redemodulate_leak);
+        if self.config.redemodulate && leaky {
+            // The rulings' terms carry the bottom ruling's order times the predicted
+            // phase: demodulated against the lights + coarse pose, a tilt error there
+            // bends them along the strip away from one common amplitude. Once more
+            // against the joint fit's pose, whose phases are right to a few hundredths
+            // (the held lens's pose when the fit freed the lens: the windows' rays are
+            // the held lens's).
+            let refined = fin.held_pose;
+            let margin = self.refined_margin(&refined);
+            let mut again = self.demod_all(obs, &refined, Some(Pitch::Fine), margin, true);
+            for (i, s) in self.strips.iter().enumerate() {
+                if s.pitch == Pitch::Fine {
+                    check_strip(&mut again, i, self.config.fine_limit, 1.0)?;
+                }
+            }
+            windows.retain(|w| self.strips[w.strip].pitch != Pitch::Fine);
+            windows.extend(again);
+            fin = self.final_fit(&lights, &windows, &refined)?;
+        }
         // Lights scattering well beyond what the light stage claimed (snow on a light,
         // a blob beside one): their noise is what the joint fit shows, refit with it.
         let noise = light_noise(&fin.fit, &lights);
@@ -436,6 +475,7 @@ impl MoireSolver {
         }
         let Final {
             fit,
+            held_pose: _,
             total,
             contradiction,
             freed,
@@ -497,6 +537,7 @@ impl MoireSolver {
         start: &Pose,
     ) -> Result<Final, Reason> {
         let held = self.fit(lights, windows, start, None)?;
+        let held_pose = held.pose;
         let meas = measured(windows);
         let evidence = evidence(
             &self.problem(lights, windows, &meas, None),
@@ -525,6 +566,7 @@ impl MoireSolver {
         };
         Ok(Final {
             fit,
+            held_pose,
             total,
             contradiction,
             freed,
