@@ -229,16 +229,11 @@ impl Job<'_, '_> {
         let terms = strip_terms(&per_window);
         let nc = 2 * terms.len();
         let ruling = TAU / strip.wavelength;
-        let max_top = terms
-            .iter()
-            .map(|t| t.top.unsigned_abs())
-            .max()
-            .unwrap_or(0);
-        let max_bottom = terms
-            .iter()
-            .map(|t| t.bottom.unsigned_abs())
-            .max()
-            .unwrap_or(0);
+        let order = |k: i32| (k.unsigned_abs() as usize).min(MAX_ORDER);
+        let max_top = terms.iter().map(|t| order(t.top)).max().unwrap_or(0);
+        let max_bottom = terms.iter().map(|t| order(t.bottom)).max().unwrap_or(0);
+        let mut top_pow = [(0.0, 1.0); MAX_ORDER + 1];
+        let mut bottom_pow = [(0.0, 1.0); MAX_ORDER + 1];
         let mut acc = [Acc::<P>::new(); MAX_WINDOWS];
         for (by, span) in footprint.rows() {
             for bx in span {
@@ -274,13 +269,13 @@ impl Job<'_, '_> {
                     // The phasors by integer powers of e^(i rho) and e^(i Phi): one
                     // sin_cos a block instead of one a term.
                     let rho = ruling * (along - strip.start);
-                    let top_pow = powers((rho.cos(), rho.sin()), max_top);
-                    let bottom_pow = powers((co, s), max_bottom);
+                    powers(rho.sin_cos(), &mut top_pow[..=max_top]);
+                    powers((s, co), &mut bottom_pow[..=max_bottom]);
                     let mut v = [0.0; NC];
                     for (j, t) in terms.iter().enumerate() {
-                        let (ca, sa) = top_pow[t.top.unsigned_abs() as usize];
+                        let (sa, ca) = top_pow[order(t.top)];
                         let sa = if t.top < 0 { -sa } else { sa };
-                        let (cb, sb) = bottom_pow[t.bottom.unsigned_abs() as usize];
+                        let (sb, cb) = bottom_pow[order(t.bottom)];
                         let sb = if t.bottom < 0 { -sb } else { sb };
                         v[2 * j] = ca * cb - sa * sb;
                         v[2 * j + 1] = sa * cb + ca * sb;
@@ -453,15 +448,14 @@ impl Job<'_, '_> {
 const MAX_ORDER: usize = 32;
 const _: () = assert!(2 * super::alias::MAX_HARMONIC as usize <= MAX_ORDER);
 
-/// `(cos k x, sin k x)` for k = 0..=n (n at most [`MAX_ORDER`]) from `(cos x, sin x)`.
+/// `out[k] = (sin k x, cos k x)` for every k of `out`, from `(sin x, cos x)`.
 #[inline]
-fn powers(unit: (f64, f64), n: u32) -> [(f64, f64); MAX_ORDER + 1] {
-    let mut out = [(1.0, 0.0); MAX_ORDER + 1];
-    for k in 1..=(n as usize).min(MAX_ORDER) {
-        let (c, s) = out[k - 1];
-        out[k] = (c * unit.0 - s * unit.1, s * unit.0 + c * unit.1);
+fn powers(unit: (f64, f64), out: &mut [(f64, f64)]) {
+    let mut p = (0.0, 1.0);
+    for o in out.iter_mut() {
+        *o = p;
+        p = (p.0 * unit.1 + p.1 * unit.0, p.1 * unit.1 - p.0 * unit.0);
     }
-    out
 }
 
 /// The term columns (cosine and sine of a term together) that could move some
