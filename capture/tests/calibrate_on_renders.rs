@@ -43,14 +43,7 @@ const MISALIGNMENT: [(&str, f64); 4] = [
 const GAP_SCALE: f64 = 1.01;
 
 /// Bars of issue 5: X, Y, Z (m), roll, pitch, yaw (rad).
-const BARS: [f64; 6] = [
-    0.5e-3,
-    0.5e-3,
-    0.5e-3,
-    0.03 * std::f64::consts::PI / 180.0,
-    0.03 * std::f64::consts::PI / 180.0,
-    0.05 * std::f64::consts::PI / 180.0,
-];
+const BARS: [f64; 6] = estimator::score::WRONG_BEYOND;
 /// At least this fraction of good frames valid.
 const MIN_VALID: f64 = 0.995;
 

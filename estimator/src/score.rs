@@ -4,7 +4,9 @@
 //! integer slips (a fringe-integer error shows up as a position error of whole fringe
 //! periods; more than half a fine period off can only be a slip or a gross failure).
 
+use crate::camera::Camera;
 use crate::pnp::wrap_angle;
+use crate::pose::Pose;
 use crate::records::{FrameKind, PoseRow, TruthRow};
 use crate::target::{Axis, Pitch, Target};
 use std::collections::HashMap;
@@ -55,8 +57,16 @@ pub struct Score {
     pub by_tilt: [[Stats; 4]; 2],
     pub good: usize,
     pub good_valid: usize,
+    /// Good frames with the whole target in view (every light `IN_VIEW_MARGIN_PX`
+    /// inside the image, every strip corner 2 px), and how many of them got a pose:
+    /// the frames a pose can be asked of (a camera past the target's edge sees no
+    /// strip to measure).
+    pub in_view: usize,
+    pub in_view_valid: usize,
     pub faulted: usize,
     pub faulted_valid: usize,
+    /// Poses on faulted frames off by more than [`WRONG_BEYOND`] on some axis.
+    pub faulted_wrong: usize,
     /// Valid good frames off by more than half a fine fringe period in X or Y.
     pub slips: usize,
     /// Truth frames with no row in the pose file.
@@ -90,8 +100,49 @@ pub fn tilt(pose: &crate::pose::Pose) -> f64 {
     (-axis.z).clamp(-1.0, 1.0).acos()
 }
 
-/// Scores one pose file (rows matched to truth by frame number).
-pub fn score(truth: &[TruthRow], poses: &[PoseRow], target: &Target) -> Score {
+/// A pose is wrong beyond these absolute errors: X, Y, Z (m), roll, pitch, yaw (rad),
+/// the sub-millimetre bars of the `moire` method (0.5 mm, 0.03 / 0.03 / 0.05 deg).
+pub const WRONG_BEYOND: [f64; 6] = [
+    0.5e-3,
+    0.5e-3,
+    0.5e-3,
+    0.03 * std::f64::consts::PI / 180.0,
+    0.03 * std::f64::consts::PI / 180.0,
+    0.05 * std::f64::consts::PI / 180.0,
+];
+
+/// Margin of the in-view count, px: a light this far inside the image is whole.
+pub const IN_VIEW_MARGIN_PX: f64 = 2.0;
+
+/// True when every light projects at least `margin` px inside the image and every
+/// corner of every strip at least 2 px inside.
+pub fn target_in_view(camera: &Camera, target: &Target, pose: &Pose, margin: f64) -> bool {
+    let inside = |x: f64, y: f64, m: f64| {
+        let c = pose.target_to_camera(&nalgebra::Vector3::new(x, y, 0.0));
+        c.z > 0.0 && camera.project(&c).is_some_and(|p| camera.contains(&p, m))
+    };
+    target
+        .light_positions()
+        .iter()
+        .all(|l| inside(l.x, l.y, margin))
+        && target.gratings.iter().all(|g| {
+            [g.start, g.end].iter().all(|&a| {
+                g.band.iter().all(|&b| {
+                    let p = g.point(a, b);
+                    inside(p.x, p.y, 2.0)
+                })
+            })
+        })
+}
+
+/// Scores a pose file against truth; `camera` (the one the frames were taken with)
+/// adds the count of good frames with the whole target in view.
+pub fn score(
+    truth: &[TruthRow],
+    poses: &[PoseRow],
+    target: &Target,
+    camera: Option<&Camera>,
+) -> Score {
     let by_frame: HashMap<u64, &PoseRow> = poses.iter().map(|p| (p.frame, p)).collect();
     let mut s = Score::default();
     for t in truth {
@@ -103,9 +154,17 @@ pub fn score(truth: &[TruthRow], poses: &[PoseRow], target: &Target) -> Score {
         if t.kind != FrameKind::Good {
             s.faulted += 1;
             s.faulted_valid += pose.is_some() as usize;
+            if let Some(p) = pose {
+                let e = errors(&p, &t.pose);
+                s.faulted_wrong += e.iter().zip(WRONG_BEYOND).any(|(v, b)| v.abs() > b) as usize;
+            }
             continue;
         }
         s.good += 1;
+        if camera.is_some_and(|c| target_in_view(c, target, &t.pose, IN_VIEW_MARGIN_PX)) {
+            s.in_view += 1;
+            s.in_view_valid += pose.is_some() as usize;
+        }
         let Some(pose) = pose else { continue };
         s.good_valid += 1;
         let e = errors(&pose, &t.pose);
@@ -216,12 +275,18 @@ pub fn report(scores: &[(String, Score)]) -> String {
         head += &format!(" | {l:>label_w$}");
     }
     let _ = writeln!(out, "{head}");
-    let rows: [(&str, CountFn); 4] = [
+    let rows: [(&str, CountFn); 6] = [
         ("good frames valid / good frames", |s| {
             format!("{} / {}", s.good_valid, s.good)
         }),
+        ("  of them whole target in view", |s| {
+            format!("{} / {}", s.in_view_valid, s.in_view)
+        }),
         ("faulted frames given a pose", |s| {
             format!("{} / {}", s.faulted_valid, s.faulted)
+        }),
+        ("  of them wrong (> 0.5 mm, 0.03 deg)", |s| {
+            s.faulted_wrong.to_string()
         }),
         ("integer slips (> half fine period)", |s| {
             s.slips.to_string()
@@ -287,7 +352,7 @@ mod tests {
             row(2, None),
             row(3, Some(t[3].pose)),
         ];
-        let s = score(&t, &poses, &target);
+        let s = score(&t, &poses, &target, None);
         assert_eq!(
             (s.good, s.good_valid, s.faulted, s.faulted_valid),
             (4, 2, 1, 1)
@@ -308,5 +373,51 @@ mod tests {
             text.contains("28-51 cm") && text.contains("2 / 4"),
             "{text}"
         );
+    }
+
+    #[test]
+    fn in_view_and_wrong_on_faulted_frames_are_counted() {
+        let target = Target::default_thesis();
+        let camera = Camera::default_eyecam();
+        let at = |frame: u64, x: f64, kind: FrameKind| TruthRow {
+            pose: Pose::from_rpy(Vector3::new(x, 0.14, 0.7), 0.0, 0.0, 0.0),
+            ..truth(frame, 0.7, kind)
+        };
+        // Over the target centre; then 80 cm aside (the target out of the image).
+        let t = vec![
+            at(0, 0.1075, FrameKind::Good),
+            at(1, 0.9, FrameKind::Good),
+            at(2, 0.1075, FrameKind::Snow),
+            at(3, 0.1075, FrameKind::Tint),
+        ];
+        assert!(target_in_view(
+            &camera,
+            &target,
+            &t[0].pose,
+            IN_VIEW_MARGIN_PX
+        ));
+        assert!(!target_in_view(
+            &camera,
+            &target,
+            &t[1].pose,
+            IN_VIEW_MARGIN_PX
+        ));
+        // A pose on each faulted frame: one exact, one 0.6 mm off in Z.
+        let mut off = t[3].pose;
+        off.position.z += 0.6e-3;
+        let poses = vec![
+            row(0, Some(t[0].pose)),
+            row(1, None),
+            row(2, Some(t[2].pose)),
+            row(3, Some(off)),
+        ];
+        let s = score(&t, &poses, &target, Some(&camera));
+        assert_eq!(
+            (s.good, s.good_valid, s.in_view, s.in_view_valid),
+            (2, 1, 1, 1)
+        );
+        assert_eq!((s.faulted, s.faulted_valid, s.faulted_wrong), (2, 2, 1));
+        // Without a camera there is no in-view count.
+        assert_eq!(score(&t, &poses, &target, None).in_view, 0);
     }
 }

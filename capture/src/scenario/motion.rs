@@ -6,7 +6,7 @@
 //! function of (spec, seed, t), so a scenario replays identically.
 
 use estimator::{Camera, Pose, Target};
-use nalgebra::{Point2, Vector3};
+use nalgebra::Vector3;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use serde::de::IgnoredAny;
@@ -418,33 +418,7 @@ impl Motion {
     }
 }
 
-/// True when every light and every strip corner projects inside the image, lights
-/// at least `margin` px from the border.
-pub fn target_in_view(camera: &Camera, target: &Target, pose: &Pose, margin: f64) -> bool {
-    let inside = |x: f64, y: f64, m: f64| {
-        pose.target_to_camera(&Vector3::new(x, y, 0.0)).z > 0.0
-            && camera
-                .project(&pose.target_to_camera(&Vector3::new(x, y, 0.0)))
-                .is_some_and(|p: Point2<f64>| camera.contains(&p, m))
-    };
-    target
-        .light_positions()
-        .iter()
-        .all(|l| inside(l.x, l.y, margin))
-        && target.gratings.iter().all(|g| {
-            [
-                (g.start, g.band[0]),
-                (g.start, g.band[1]),
-                (g.end, g.band[0]),
-                (g.end, g.band[1]),
-            ]
-            .iter()
-            .all(|&(a, b)| {
-                let p = g.point(a, b);
-                inside(p.x, p.y, 2.0)
-            })
-        })
-}
+pub use estimator::score::target_in_view;
 
 fn grid_poses(
     g: &Grid,
