@@ -285,7 +285,7 @@ pub fn report(scores: &[(String, Score)]) -> String {
         ("faulted frames given a pose", |s| {
             format!("{} / {}", s.faulted_valid, s.faulted)
         }),
-        ("  of them wrong (> 0.5 mm, 0.03 deg)", |s| {
+        ("  of them off > 0.5 mm / 0.03 deg", |s| {
             s.faulted_wrong.to_string()
         }),
         ("integer slips (> half fine period)", |s| {
