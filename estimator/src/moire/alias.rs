@@ -166,24 +166,41 @@ pub fn local_frequencies(
 /// Where a sinusoid of `f` cycles a pixel lands once sampled every pixel and then
 /// every block of `block` pixels.
 pub fn folded(f: Vector2<f64>, block: usize) -> Vector2<f64> {
-    let (b, inv_b) = (block as f64, 1.0 / block as f64);
-    f.map(|x| {
+    folded_at(f, [block, block])
+}
+
+/// [`folded`] with the block samples `rate` pixels apart on each image axis (the
+/// demodulation may use every other block row of a large strip).
+pub fn folded_at(f: Vector2<f64>, rate: [usize; 2]) -> Vector2<f64> {
+    let fold = |x: f64, b: f64| {
         let px = x - nearest(x);
-        px - nearest(px * b) * inv_b
-    })
+        px - nearest(px * b) / b
+    };
+    Vector2::new(fold(f.x, rate[0] as f64), fold(f.y, rate[1] as f64))
 }
 
 /// The terms one window passes, most able to pass for moire first, their strengths
 /// relative to the moire's own response.
 pub fn window_terms(top: Vector2<f64>, moire: Vector2<f64>, block: usize) -> Vec<Term> {
+    window_terms_sampled(top, moire, block, 1)
+}
+
+/// [`window_terms`] for a demodulation that uses every `row_step`-th block row.
+pub fn window_terms_sampled(
+    top: Vector2<f64>,
+    moire: Vector2<f64>,
+    block: usize,
+    row_step: usize,
+) -> Vec<Term> {
+    let rate = [block, block * row_step.max(1)];
     let own = response(moire, block).max(1e-6);
-    let fm = folded(moire, block);
+    let fm = folded_at(moire, rate);
     let inv_scale2 = 1.0 / moire.norm_squared().max(1e-12);
     let mut out: Vec<Term> = all_terms()
         .iter()
         .filter_map(|&(t, b, amp)| {
             let f = top * t as f64 + moire * b as f64;
-            let ff = folded(f, block);
+            let ff = folded_at(f, rate);
             let r2 = (ff - fm).norm_squared().min((ff + fm).norm_squared()) * inv_scale2;
             // The response is at most 1: a term that could not reach MIN_AMPLITUDE
             // of potential even passed whole is not worth its trigonometry.
@@ -269,6 +286,19 @@ mod tests {
             .position(|t| (t.top, t.bottom) == (1, 0))
             .unwrap();
         assert!(top < MAX_TERMS && terms[top].potential > 0.5 * terms[top].amplitude);
+    }
+
+    #[test]
+    fn skipped_block_rows_fold_at_their_own_spacing() {
+        // 0.2 cycles a pixel: 2-pixel blocks keep it (under their Nyquist of 0.25),
+        // block rows 4 pixels apart fold it to -0.05, next to the moire.
+        let f = Vector2::new(0.2, 0.2);
+        let g = folded_at(f, [2, 4]);
+        assert!(
+            (g.x - 0.2).abs() < 1e-12 && (g.y - -0.05).abs() < 1e-12,
+            "{g:?}"
+        );
+        assert_eq!(folded(f, 2), folded_at(f, [2, 2]));
     }
 
     #[test]

@@ -25,7 +25,7 @@
 //! from the few term amplitudes of the strip, so it is one pattern over the strip's
 //! windows (`leak_vec`), which the joint fit weighs as such ([`super::fit`]).
 
-use super::alias::{local_frequencies, strip_terms, window_terms, Term, MAX_TERMS};
+use super::alias::{local_frequencies, strip_terms, window_terms_sampled, Term, MAX_TERMS};
 use super::footprint::Footprint;
 use super::model::StripModel;
 use super::rays::RayTable;
@@ -35,6 +35,10 @@ use crate::pose::Pose;
 use crate::target::Pitch;
 use nalgebra::{DMatrix, DVector, Point2, SMatrix, SVector, Vector2, Vector3};
 use std::f64::consts::{PI, TAU};
+
+/// Blocks of one strip beyond which only every other (third, fourth) block row is
+/// used: about what a strip covers at 0.45 m on the 640 x 480 eye camera.
+pub const MAX_STRIP_BLOCKS: usize = 1200;
 
 /// Most windows along one strip.
 pub const MAX_WINDOWS: usize = 16;
@@ -211,13 +215,18 @@ impl Job<'_, '_> {
         let first = strip.start + settings.margin;
         let width = (strip.end - strip.start - 2.0 * settings.margin) / count as f64;
         let centre = |k: usize| first + (k as f64 + 0.5) * width;
+        // A strip seen from close by covers thousands of blocks, far more than its
+        // windows' precision needs: every `row_step`-th block row then serves (the
+        // terms' folding takes the wider row spacing).
+        let blocks: usize = footprint.rows().map(|(_, span)| span.len()).sum();
+        let row_step = blocks.div_ceil(MAX_STRIP_BLOCKS).clamp(1, 4);
         // The rulings' terms this strip's windows pass, predicted at their centres.
         let across = 0.5 * (strip.band[0] + strip.band[1]);
         let per_window: Vec<Vec<Term>> = (0..count)
             .filter(|_| settings.terms)
             .map(|k| {
                 local_frequencies(self.camera, self.pose, strip, centre(k), across)
-                    .map(|(t, m)| window_terms(t, m, self.table.block()))
+                    .map(|(t, m)| window_terms_sampled(t, m, self.table.block(), row_step))
                     .unwrap_or_default()
             })
             .collect();
@@ -235,7 +244,7 @@ impl Job<'_, '_> {
         let mut top_pow = [(0.0, 1.0); MAX_ORDER + 1];
         let mut bottom_pow = [(0.0, 1.0); MAX_ORDER + 1];
         let mut acc = [Acc::<P>::new(); MAX_WINDOWS];
-        for (by, span) in footprint.rows() {
+        for (by, span) in footprint.rows().filter(|(by, _)| by % row_step == 0) {
             for bx in span {
                 let n = self.table.ray(bx, by);
                 let ray = m * Vector3::new(n.x, n.y, 1.0);
