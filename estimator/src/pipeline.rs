@@ -138,6 +138,9 @@ impl Estimator {
 
     fn run(&mut self, image: &RgbImage, t_ns: u64, reference: Option<&Pose>) -> Estimate {
         self.last_lights = None;
+        if let Solver::Moire(s) = &mut self.solver {
+            s.clear_report();
+        }
         if image.width() != self.camera.width() as usize
             || image.height() != self.camera.height() as usize
         {

@@ -180,3 +180,27 @@ fn a_camera_file_a_percent_off_without_learning_gives_no_wrong_pose() {
         assert_bars(&e, set, 0.5e-3, 0.3, 0.3, 0.0);
     }
 }
+
+#[test]
+fn a_frame_refused_before_the_solver_leaves_no_stale_report() {
+    let Some(dir) = sample_dir("flight") else {
+        return;
+    };
+    let mut est = estimator::Estimator::new(
+        Camera::default_eyecam(),
+        Target::default_thesis(),
+        estimator::Method::Moire,
+        Default::default(),
+    );
+    let frame = read_png(&frame_path(&dir, 40));
+    assert!(est.estimate(&frame.view().unwrap(), 0, None).is_ok());
+    let report = |e: &estimator::Estimator| e.moire().unwrap().report().windows.len();
+    assert!(report(&est) > 0);
+    // A black frame: the light stage refuses it, the solver never runs.
+    let black = estimator::RgbFrame::new(frame.width, frame.height);
+    assert_eq!(
+        est.estimate(&black.view().unwrap(), 50_000_000, None).err(),
+        Some(estimator::Reason::NoPicture)
+    );
+    assert_eq!(report(&est), 0);
+}

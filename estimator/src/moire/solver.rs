@@ -215,6 +215,12 @@ impl MoireSolver {
         &self.fix_camera
     }
 
+    /// Forgets the last frame's measurements: a frame the pipeline refuses before the
+    /// solver sees it leaves no report of an earlier frame behind.
+    pub fn clear_report(&mut self) {
+        self.report = FrameReport::default();
+    }
+
     /// The light stage found no target: the next fix is a re-acquisition.
     pub fn lose(&mut self) {
         self.lost = true;
