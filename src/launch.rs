@@ -208,7 +208,8 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
 }
 
 /// Removes what the set left in shared memory (call after [`run`] returned and its
-/// ports were dropped).
+/// ports were dropped); returns how many files there were besides iceoryx2's node
+/// registry, which outlives its nodes by design (a clean run returns 0).
 /// Files are removed only when no node of the set is alive any more: an observer
 /// still attached (a monitor, a test) owns its part and removes it when it leaves.
 pub fn clean(cfg: &SystemConfig) -> anyhow::Result<usize> {
@@ -222,7 +223,14 @@ pub fn clean(cfg: &SystemConfig) -> anyhow::Result<usize> {
         );
         return Ok(0);
     }
-    Ok(shm_config::bus::remove_leftover_files(&prefix))
+    // iceoryx2 keeps one node-registry segment (`*.global_mgmt`) after its last node
+    // has gone, by design: removed here like the rest, but not a leftover to report.
+    let registry = shm_config::bus::leftover_files(&prefix)
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "global_mgmt"))
+        .count();
+    let removed = shm_config::bus::remove_leftover_files(&prefix);
+    Ok(removed.saturating_sub(registry))
 }
 
 /// Runs the set, prints the summary (when asked) and removes what the set left in
