@@ -9,11 +9,15 @@
 //! reference pose, when one is given, only seeds (re-)acquisition. The camera file is
 //! tested against every frame and the lens learnt over frames ([`learn`]).
 //!
-//! Submodules: [`alias`] where the rulings fold after sampling; [`model`] phase of a ray; [`rays`] per-camera ray table; [`footprint`]
-//! a strip's pixels; [`demod`] window phases; [`lens`] lens offsets as fit parameters;
-//! [`fit`] the joint LM; [`learn`] the lens belief; [`integers`] the ladder; [`quality`]
-//! the checks and gates a fit passes; [`solver`] the per-frame sequence and the
-//! acquisition state.
+//! Submodules, one job each:
+//! - [`alias`]: where the rulings fold after sampling;
+//! - [`model`]: the phase of a ray; [`rays`]: the per-camera ray table;
+//! - [`footprint`]: a strip's pixels; [`demod`]: window phases;
+//! - [`scatter`]: what the windows' amplitude scatter says they carry;
+//! - [`lens`]: lens offsets as fit parameters; [`fit`]: the joint LM;
+//! - [`learn`]: the lens belief; [`integers`]: the ladder;
+//! - [`quality`]: the checks and gates a fit passes;
+//! - [`solver`]: the per-frame sequence and the acquisition state.
 
 // `!(x > limit)` is how this code rejects NaN along with out-of-range values, on purpose.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -28,6 +32,7 @@ pub mod lens;
 pub mod model;
 pub mod quality;
 pub mod rays;
+pub mod scatter;
 pub mod solver;
 
 pub use solver::{MoireConfig, MoireSolver};

@@ -18,7 +18,7 @@
 //! moved less than pi since the previous fix (so frame-to-frame unwrapping agrees with
 //! the ladder) are `Tracked`.
 
-use super::demod::{demodulate, widen_for_contamination, DemodSettings, WindowPhase, NC};
+use super::demod::{demodulate, DemodSettings, WindowPhase, NC};
 use super::fit::{FitResult, LensEvidence, LightObs, Problem};
 use super::integers::check_strip;
 use super::learn::{evidence, LensBelief, LensConfig};
@@ -26,6 +26,7 @@ use super::lens::LensPrior;
 use super::model::StripModel;
 use super::quality::{check_final, gate, light_noise, LIGHT_DISAGREEMENT};
 use super::rays::RayTable;
+use super::scatter::widen_for_contamination;
 use crate::camera::Camera;
 use crate::estimate::{Estimate, Fix, IntegerSource, Reason};
 use crate::observation::Observation;
