@@ -225,12 +225,11 @@ pub fn clean(cfg: &SystemConfig) -> anyhow::Result<usize> {
     }
     // iceoryx2 keeps one node-registry segment (`*.global_mgmt`) after its last node
     // has gone, by design: removed here like the rest, but not a leftover to report.
-    let registry = shm_config::bus::leftover_files(&prefix)
-        .iter()
-        .filter(|f| f.extension().is_some_and(|e| e == "global_mgmt"))
-        .count();
     let removed = shm_config::bus::remove_leftover_files(&prefix);
-    Ok(removed.saturating_sub(registry))
+    Ok(removed
+        .iter()
+        .filter(|f| f.extension().is_none_or(|e| e != "global_mgmt"))
+        .count())
 }
 
 /// Runs the set, prints the summary (when asked) and removes what the set left in
@@ -276,7 +275,7 @@ pub fn clean_killed(prefix: &shm_config::Prefix) -> anyhow::Result<()> {
             cleaned.alive
         );
     }
-    let n = shm_config::bus::remove_leftover_files(prefix);
+    let n = shm_config::bus::remove_leftover_files(prefix).len();
     eprintln!(
         "groundstation: removed {} dead nodes and {n} files of `{prefix}`",
         cleaned.dead_removed

@@ -151,6 +151,12 @@ fn estimate(scenario: &Scenario, shots: &[Shot], camera: Camera, target: Target)
     t
 }
 
+/// [`estimate`] with the shipped camera and target, as the frames were rendered.
+fn estimate_nominal(scenario: &Scenario, shots: &[Shot]) -> Tally {
+    let (camera, target) = (Camera::default_eyecam(), Target::default_thesis());
+    estimate(scenario, shots, camera, target)
+}
+
 fn assert_bars(t: &Tally, what: &str, angle_deg: [f64; 3], min_valid: f64) {
     for (k, axis) in ["X", "Y", "Z"].iter().enumerate() {
         assert!(
@@ -193,12 +199,7 @@ fn steep_views_across_heights_meet_the_bars() {
         yaw = [-3.14, 3.14]
         "#,
     );
-    let t = estimate(
-        &scenario,
-        &shots,
-        Camera::default_eyecam(),
-        Target::default_thesis(),
-    );
+    let t = estimate_nominal(&scenario, &shots);
     assert_bars(&t, "tilt to 30 deg", BARS, 0.9);
 }
 
@@ -236,12 +237,7 @@ fn faults_and_a_blackout_while_moving_give_no_wrong_pose() {
     );
     let faulted = shots.iter().filter(|s| s.kind != FrameKind::Good).count();
     assert!(faulted >= 5, "only {faulted} faulted frames rendered");
-    let t = estimate(
-        &scenario,
-        &shots,
-        Camera::default_eyecam(),
-        Target::default_thesis(),
-    );
+    let t = estimate_nominal(&scenario, &shots);
     assert!(
         t.reacquisitions >= 2,
         "{} re-acquisitions",
@@ -356,12 +352,7 @@ fn a_hover_where_the_fine_ruling_folds_onto_the_moire_meets_the_bars() {
         tilt = 0.06
         "#,
     );
-    let t = estimate(
-        &scenario,
-        &shots,
-        Camera::default_eyecam(),
-        Target::default_thesis(),
-    );
+    let t = estimate_nominal(&scenario, &shots);
     assert_bars(&t, "hover at the fold height", BARS, 0.85);
 }
 

@@ -302,12 +302,12 @@ pub fn leftover_files(prefix: &Prefix) -> Vec<PathBuf> {
 }
 
 /// Removes the leftover files of the set `prefix` (after every process of the set
-/// has exited and dead nodes were cleaned up); returns how many were removed.
-pub fn remove_leftover_files(prefix: &Prefix) -> usize {
+/// has exited and dead nodes were cleaned up); returns the ones removed.
+pub fn remove_leftover_files(prefix: &Prefix) -> Vec<PathBuf> {
     leftover_files(prefix)
-        .iter()
+        .into_iter()
         .filter(|p| std::fs::remove_file(p).is_ok())
-        .count()
+        .collect()
 }
 
 /// Removes the leftover files of a set when dropped, so tests and benchmarks leave

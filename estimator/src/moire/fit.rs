@@ -90,6 +90,35 @@ pub struct Problem<'a> {
     pub table_rays: bool,
 }
 
+/// Per leaky strip: its window indices and the Cholesky factor of their correlated
+/// covariance (see [`Problem::whitening`]).
+struct Whitening(Vec<(Vec<usize>, DMatrix<f64>)>);
+
+impl Whitening {
+    /// Multiplies each strip's window rows (from row `first` on) of the residuals and
+    /// of the Jacobian, when it has rows, by `L^-1`.
+    fn apply(&self, r: &mut DVector<f64>, j: &mut DMatrix<f64>, first: usize) -> Option<()> {
+        for (idx, l) in &self.0 {
+            let n = idx.len();
+            let rs = DVector::from_fn(n, |a, _| r[first + idx[a]]);
+            let rs = l.solve_lower_triangular(&rs)?;
+            for (a, &k) in idx.iter().enumerate() {
+                r[first + k] = rs[a];
+            }
+            if j.nrows() > 0 {
+                let js = DMatrix::from_fn(n, j.ncols(), |a, c| j[(first + idx[a], c)]);
+                let js = l.solve_lower_triangular(&js)?;
+                for (a, &k) in idx.iter().enumerate() {
+                    for c in 0..j.ncols() {
+                        j[(first + k, c)] = js[(a, c)];
+                    }
+                }
+            }
+        }
+        Some(())
+    }
+}
+
 #[derive(Clone, Copy)]
 struct State {
     position: Vector3<f64>,
@@ -105,6 +134,7 @@ impl Problem<'_> {
         s: &State,
         cols: usize,
         prior: bool,
+        whiten: &Whitening,
     ) -> Option<(DVector<f64>, DMatrix<f64>)> {
         let lens_cols = cols == 10;
         let extra = if prior { 4 } else { 0 };
@@ -180,7 +210,7 @@ impl Problem<'_> {
             }
             row += 1;
         }
-        self.whiten(&mut r, &mut j, 2 * self.lights.len())?;
+        whiten.apply(&mut r, &mut j, 2 * self.lights.len())?;
         if let (true, Some(p)) = (prior, &self.lens) {
             // r = U (x - mean) with U^T U the information: |r|^2 is the prior's chi-square.
             let u = p.information.cholesky()?.l().transpose();
@@ -197,12 +227,14 @@ impl Problem<'_> {
         Some((r, j))
     }
 
-    /// Decorrelates each strip's window rows (from `first` on): with the leak patterns
-    /// `G` (rows `leak_vec / noise`) the normalised rows have covariance `I + G G^T`;
-    /// multiplying them by `L^-1` (`L L^T` that covariance) makes them independent with
-    /// unit variance, so the sum of squares is the exact chi-square. `None` if a
-    /// covariance is not positive definite (it always is: `I` plus a Gram matrix).
-    fn whiten(&self, r: &mut DVector<f64>, j: &mut DMatrix<f64>, first: usize) -> Option<()> {
+    /// The decorrelation of each strip's window rows: with the leak patterns `G` (rows
+    /// `leak_vec / noise`) a strip's normalised rows have covariance `I + G G^T`, and
+    /// `L^-1` (`L L^T` that covariance) makes them independent with unit variance, so
+    /// the sum of squares is the exact chi-square. It depends on the windows alone:
+    /// built once a fit, applied at every evaluation. `None` if a covariance is not
+    /// positive definite (it always is: `I` plus a Gram matrix).
+    fn whitening(&self) -> Option<Whitening> {
+        let mut strips = Vec::new();
         for s in 0..self.strips.len() {
             let idx: Vec<usize> = (0..self.windows.len())
                 .filter(|&k| self.windows[k].strip == s)
@@ -221,22 +253,9 @@ impl Problem<'_> {
             let l = (DMatrix::identity(n, n) + &g * g.transpose())
                 .cholesky()?
                 .l();
-            let rs = DVector::from_fn(n, |a, _| r[first + idx[a]]);
-            let rs = l.solve_lower_triangular(&rs)?;
-            for (a, &k) in idx.iter().enumerate() {
-                r[first + k] = rs[a];
-            }
-            if j.nrows() > 0 {
-                let js = DMatrix::from_fn(n, j.ncols(), |a, c| j[(first + idx[a], c)]);
-                let js = l.solve_lower_triangular(&js)?;
-                for (a, &k) in idx.iter().enumerate() {
-                    for c in 0..j.ncols() {
-                        j[(first + k, c)] = js[(a, c)];
-                    }
-                }
-            }
+            strips.push((idx, l));
         }
-        Some(())
+        Some(Whitening(strips))
     }
 
     fn cols(&self) -> usize {
@@ -256,7 +275,8 @@ impl Problem<'_> {
             rotation: start.rotation,
             lens: self.lens.map(|p| p.mean).unwrap_or_else(Vector4::zeros),
         };
-        let (mut r, mut j) = self.evaluate(&s, np, prior)?;
+        let whiten = self.whitening()?;
+        let (mut r, mut j) = self.evaluate(&s, np, prior, &whiten)?;
         let mut cost = r.norm_squared();
         let mut lambda = 1e-4;
         let mut iterations = 0;
@@ -278,7 +298,7 @@ impl Problem<'_> {
                 };
                 let step = -chol.solve(&g);
                 let trial = apply(&s, &step);
-                if let Some((r2, j2)) = self.evaluate(&trial, np, prior) {
+                if let Some((r2, j2)) = self.evaluate(&trial, np, prior, &whiten) {
                     let c2 = r2.norm_squared();
                     if c2 <= cost {
                         small = step.rows(0, 3).norm() < 1e-8 && step.rows(3, 3).norm() < 1e-9;
@@ -326,7 +346,7 @@ impl Problem<'_> {
             rotation: pose.rotation,
             lens: Vector4::zeros(),
         };
-        let (r, j) = self.evaluate(&s, 10, false)?;
+        let (r, j) = self.evaluate(&s, 10, false, &self.whitening()?)?;
         let h = j.transpose() * &j;
         let g = j.transpose() * &r;
         let hpp: Matrix6<f64> = h.fixed_view::<6, 6>(0, 0).into_owned();
@@ -534,7 +554,10 @@ mod tests {
             rotation: pose.rotation,
             lens: Vector4::zeros(),
         };
-        let chi2 = |p: &Problem| p.evaluate(&state, 0, false).unwrap().0.norm_squared();
+        let chi2 = |p: &Problem| {
+            let w = p.whitening().unwrap();
+            p.evaluate(&state, 0, false, &w).unwrap().0.norm_squared()
+        };
         // Under C = 0.02^2 I + 0.3^2 1 1^T the offset's chi-square is
         // n 0.3^2 / (0.02^2 + n 0.3^2) (Sherman-Morrison on the ones), n = 8.
         let expected = 8.0 * 0.09 / (0.0004 + 8.0 * 0.09);
