@@ -3,14 +3,22 @@
 use std::collections::HashMap;
 
 use shm_config::bus::{Bus, MessageSubscriber};
-use shm_config::{PoseMsg, ReferencePose};
+use shm_config::{ControlCommand, ControlMode, Inlet, PoseMsg, ReferencePose};
 
 pub struct Collector {
     poses_sub: MessageSubscriber<PoseMsg>,
     refs_sub: MessageSubscriber<ReferencePose>,
+    commands: Inlet<ControlCommand>,
     pub poses: Vec<PoseMsg>,
     /// Reference poses by time (truth is published at the frame's capture time).
     pub references: HashMap<u64, ReferencePose>,
+    /// Capture of the pose -> command, ms, of every command made from a new pose.
+    pub capture_to_command_ms: Vec<f64>,
+    /// (pose's frame sequence, command time) of those commands, to join with the poses.
+    pub first_commands: Vec<(u64, u64)>,
+    /// The controller's mode changes: (command time, mode).
+    pub modes: Vec<(u64, ControlMode)>,
+    last_pose_capture_ns: u64,
 }
 
 impl Collector {
@@ -28,8 +36,13 @@ impl Collector {
         Ok(Self {
             poses_sub,
             refs_sub,
+            commands: Inlet::new(bus, &bus.controls()?, None)?,
             poses: Vec::new(),
             references: HashMap::new(),
+            capture_to_command_ms: Vec::new(),
+            first_commands: Vec::new(),
+            modes: Vec::new(),
+            last_pose_capture_ns: 0,
         })
     }
 
@@ -41,5 +54,25 @@ impl Collector {
         while let Ok(Some(r)) = self.refs_sub.receive() {
             self.references.insert(r.t_ns, *r);
         }
+        let (lat, firsts, modes, last) = (
+            &mut self.capture_to_command_ms,
+            &mut self.first_commands,
+            &mut self.modes,
+            &mut self.last_pose_capture_ns,
+        );
+        self.commands.drain(|c| {
+            // The first command after each new pose: the loop's latency. The ticks
+            // between poses reuse the pose and would only count its age.
+            if c.pose_capture_ns != 0 && c.pose_capture_ns != *last {
+                *last = c.pose_capture_ns;
+                lat.push(c.capture_to_command_ns() as f64 * 1e-6);
+                firsts.push((c.pose_sequence, c.t_ns));
+            }
+            if let Some(m) = c.mode() {
+                if modes.last().is_none_or(|(_, prev)| *prev != m) {
+                    modes.push((c.t_ns, m));
+                }
+            }
+        });
     }
 }

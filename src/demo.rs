@@ -1,16 +1,66 @@
 //! `groundstation demo`: the whole set on the synthetic camera, no hardware and no
 //! files needed.
 //!
-//! By default the `synth` process flies the built-in descent scenario
-//! (capture/scenarios/descent.toml, built into the binary: hover at 0.9 m, descend
-//! to 0.32 m), rendering each frame live into shared memory at 20 Hz with its true
-//! pose on the reference service; the run ends with the accuracy and latency
-//! summary. `--scenario FILE` flies another scenario, `--frames PATH` replays a
-//! recording (a PNG directory or an MCAP file) instead.
+//! By default it flies the closed loop of the thesis's chapter 5: the simulated x500
+//! lands on the moving carrier by the moire target alone (config/flight-moving.toml,
+//! built into the binary); `--flight static|hover` flies the other two flights.
+//! `--scenario FILE` instead moves the synthetic camera along a scenario with no
+//! vehicle (the estimator alone, e.g. the built-in descent), and `--frames PATH`
+//! replays a recording (a PNG directory or an MCAP file).
 
 use std::path::PathBuf;
 
 use shm_config::{SourceConfig, SystemConfig};
+
+/// The simulated flights of the thesis's chapter 5.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Flight {
+    /// Land on the carrier moving at 0.3 m/s along Y, reversing (surface 45 cm up).
+    #[default]
+    Moving,
+    /// Land on a static surface 60 cm above the target.
+    Static,
+    /// Hover 90 cm above the commanded point for 60 s.
+    Hover,
+}
+
+impl Flight {
+    /// The flight's system config (the files of config/, built in).
+    pub fn config_text(self) -> &'static str {
+        match self {
+            Flight::Moving => include_str!("../config/flight-moving.toml"),
+            Flight::Static => include_str!("../config/flight-static.toml"),
+            Flight::Hover => include_str!("../config/flight-hover.toml"),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Flight::Moving => "moving landing",
+            Flight::Static => "static landing",
+            Flight::Hover => "hover",
+        }
+    }
+}
+
+/// The config of a simulated flight, with the options the demo's flags set.
+pub fn flight_config(
+    flight: Flight,
+    faults: bool,
+    added_latency_ms: Option<f64>,
+) -> anyhow::Result<SystemConfig> {
+    let mut cfg = SystemConfig::from_toml_str(flight.config_text(), flight.name())?;
+    if faults {
+        if let SourceConfig::Synth { scenario, .. } = &mut cfg.source {
+            // The built-in hover with snow, casts, clutter, black frames, blackouts.
+            *scenario = "faults".into();
+        }
+    }
+    if let Some(ms) = added_latency_ms {
+        cfg.controller.added_latency_ms = ms;
+    }
+    Ok(cfg)
+}
 
 /// What the demo runs on.
 #[derive(Debug, Clone, Default)]

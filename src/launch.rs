@@ -52,6 +52,12 @@ fn write_effective(cfg: &SystemConfig) -> anyhow::Result<PathBuf> {
 /// first frame (none is lost to a process still starting); a camera streams at once,
 /// as the hardware does.
 pub fn source_spec(cfg: &SystemConfig, cfg_path: &Path) -> anyhow::Result<Spec> {
+    // In a simulated flight the vehicle ends the set; the camera renders until then.
+    let role = if cfg.vehicle.enabled {
+        Role::Service
+    } else {
+        Role::Source
+    };
     let (name, subcommand, wait): (&str, Option<&str>, bool) = match &cfg.source {
         SourceConfig::Replay { .. } | SourceConfig::Mcap { .. } => ("replay", None, true),
         SourceConfig::Synth { .. } => ("synth", Some("live"), true),
@@ -80,8 +86,32 @@ pub fn source_spec(cfg: &SystemConfig, cfg_path: &Path) -> anyhow::Result<Spec> 
         name: name.into(),
         program: binaries::require(name)?,
         args,
-        role: Role::Source,
+        role,
     })
+}
+
+/// The processes of the loop the config enables, in start order: the bridge, the
+/// controller, and the simulated vehicle (which ends the set when its flight ends).
+fn loop_specs(
+    cfg: &SystemConfig,
+    with_cfg: &dyn Fn(&[&str]) -> Vec<OsString>,
+) -> anyhow::Result<Vec<Spec>> {
+    let mut specs = Vec::new();
+    let mut add = |on: bool, name: &str, sub: &[&str], role: Role| -> anyhow::Result<()> {
+        if on {
+            specs.push(Spec {
+                name: name.into(),
+                program: binaries::require(name)?,
+                args: with_cfg(sub),
+                role,
+            });
+        }
+        Ok(())
+    };
+    add(cfg.bridge.enabled, "bridge", &["run"], Role::Service)?;
+    add(cfg.controller.enabled, "controller", &[], Role::Service)?;
+    add(cfg.vehicle.enabled, "vehicle", &[], Role::Source)?;
+    Ok(specs)
 }
 
 /// One line naming the frame source, for the launcher's log.
@@ -120,7 +150,14 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
         .filter(|(name, _)| {
             matches!(
                 name.as_str(),
-                "launcher" | "estimator" | "replay" | "synth" | "camera"
+                "launcher"
+                    | "estimator"
+                    | "replay"
+                    | "synth"
+                    | "camera"
+                    | "bridge"
+                    | "controller"
+                    | "vehicle"
             )
         })
         .collect();
@@ -130,9 +167,20 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
         );
     }
     let cfg_path = write_effective(cfg)?;
-    let programs = source_spec(cfg, &cfg_path)
-        .and_then(|source| Ok((source, binaries::require("estimator")?)));
-    let (source, estimator) = match programs {
+    let with_cfg = |sub: &[&str]| -> Vec<OsString> {
+        let mut v: Vec<OsString> = sub.iter().map(OsString::from).collect();
+        v.extend(["--config".into(), cfg_path.clone().into_os_string()]);
+        v.extend(["--prefix".into(), OsString::from(prefix.as_str())]);
+        v
+    };
+    let programs = source_spec(cfg, &cfg_path).and_then(|source| {
+        Ok((
+            source,
+            binaries::require("estimator")?,
+            loop_specs(cfg, &with_cfg)?,
+        ))
+    });
+    let (source, estimator, loop_procs) = match programs {
         Ok(p) => p,
         Err(e) => {
             let _ = std::fs::remove_file(&cfg_path);
@@ -142,12 +190,6 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
     let bus = Bus::new(&prefix, &cfg.services, "launcher")?;
     let mut collector = Collector::new(&bus)?;
     let mut sup = Supervisor::new(&cfg.supervisor, &prefix);
-    let with_cfg = |sub: &[&str]| -> Vec<OsString> {
-        let mut v: Vec<OsString> = sub.iter().map(OsString::from).collect();
-        v.extend(["--config".into(), cfg_path.clone().into_os_string()]);
-        v.extend(["--prefix".into(), OsString::from(prefix.as_str())]);
-        v
-    };
     sup.start(Spec {
         name: "estimator".into(),
         program: estimator,
@@ -165,7 +207,16 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
             None => eprintln!("groundstation: `perf` not built; running without the monitor"),
         }
     }
+    let (vehicle, others): (Vec<Spec>, Vec<Spec>) =
+        loop_procs.into_iter().partition(|s| s.name == "vehicle");
+    for spec in others {
+        sup.start(spec)?;
+    }
     sup.start(source)?;
+    // The vehicle last: its flight clock starts when it does, with the others up.
+    for spec in vehicle {
+        sup.start(spec)?;
+    }
     eprintln!(
         "groundstation: process set `{prefix}` up ({}): {:?}",
         describe_source(&cfg.source),
@@ -246,10 +297,19 @@ pub fn run_and_report(
     };
     let outcome = run(cfg, &opts)?;
     if summary {
-        println!(
-            "{}",
-            crate::summary::render(&outcome.collector.poses, &outcome.collector.references)
-        );
+        let c = &outcome.collector;
+        println!("{}", crate::summary::render(&c.poses, &c.references));
+        if !c.modes.is_empty() {
+            println!(
+                "{}",
+                crate::summary::control(
+                    &c.poses,
+                    &c.capture_to_command_ms,
+                    &c.first_commands,
+                    &c.modes
+                )
+            );
+        }
     }
     if outcome.restarts > 0 {
         println!("restarts: {}", outcome.restarts);

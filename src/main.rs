@@ -26,7 +26,9 @@ use shm_config::{Prefix, SystemConfig};
     after_help = "Frame sources ([source] kind in the config): synth (the synthetic camera, \
         live), replay (a PNG recording), mcap (an MCAP recording), v4l (a camera).\n\
         Examples:\n  \
-        groundstation demo                                  # synthetic camera, built-in descent\n  \
+        groundstation demo                                  # land on the moving carrier (simulated)\n  \
+        groundstation demo --flight static --faults --latency-ms 100\n  \
+        groundstation demo --scenario descent               # the estimator alone, built-in descent\n  \
         groundstation demo --scenario capture/scenarios/hover.toml --count 100\n  \
         groundstation demo --frames ../shared/samples/flight\n  \
         groundstation demo --frames run.mcap --as-fast-as-possible\n  \
@@ -58,9 +60,21 @@ enum Cmd {
         #[arg(long = "for", value_name = "SECONDS")]
         run_for: Option<f64>,
     },
-    /// Fly the synthetic camera over the target live (built-in descent scenario,
-    /// 200 frames at 20 Hz), run the whole set on it, print accuracy and latency.
+    /// Fly the simulated vehicle onto the moving carrier by the moire target alone
+    /// (the whole loop: vehicle, camera, estimator, bridge, controller), then print the
+    /// touchdown, accuracy and latency; or, with --scenario / --frames, run the
+    /// estimator alone on a scenario or a recording.
     Demo {
+        /// Which simulated flight (thesis chapter 5).
+        #[arg(long, value_enum, default_value_t = demo::Flight::Moving)]
+        flight: demo::Flight,
+        /// Flight: faulted frames and blackouts (the built-in `faults` camera).
+        #[arg(long)]
+        faults: bool,
+        /// Flight: hold every pose this long before the controller sees it (the
+        /// thesis's 50-100 ms), ms.
+        #[arg(long, value_name = "MS")]
+        latency_ms: Option<f64>,
         /// Fly this scenario instead: a file (see capture/scenarios/) or a built-in
         /// name (descent, hover, wander, grid, faults).
         #[arg(long, value_name = "FILE")]
@@ -128,6 +142,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             launch::run_and_report(&cfg, summary, stop_after)
         }
         Cmd::Demo {
+            flight,
+            faults,
+            latency_ms,
             scenario,
             frames,
             count,
@@ -137,13 +154,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             prefix,
             no_monitor,
         } => {
-            let mut cfg = demo::config(&demo::DemoSource {
-                frames,
-                scenario,
-                count,
-                fps,
-                as_fast_as_possible,
-            })?;
+            let camera_only = frames.is_some() || scenario.is_some();
+            let mut cfg = if camera_only {
+                demo::config(&demo::DemoSource {
+                    frames,
+                    scenario,
+                    count,
+                    fps,
+                    as_fast_as_possible,
+                })?
+            } else {
+                if count.is_some() || fps.is_some() {
+                    anyhow::bail!("--count and --fps go with --scenario or --frames");
+                }
+                demo::flight_config(flight, faults, latency_ms)?
+            };
             if let Some(p) = prefix {
                 cfg.prefix = p.to_string();
             }
@@ -153,10 +178,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cfg.monitor.enabled &= !no_monitor;
             // Re-validate what the flags changed.
             let cfg = SystemConfig::from_toml_str(&cfg.to_toml_string(), "demo config")?;
-            eprintln!(
-                "groundstation: demo on the {}",
-                launch::describe_source(&cfg.source)
-            );
+            if camera_only {
+                eprintln!(
+                    "groundstation: demo on the {}",
+                    launch::describe_source(&cfg.source)
+                );
+            } else {
+                eprintln!(
+                    "groundstation: demo flight: {} (simulated x500, synthetic camera, moire estimator, Vicon bridge, controller)",
+                    flight.name()
+                );
+            }
             launch::run_and_report(&cfg, true, None)
         }
         Cmd::Clean { prefix } => launch::clean_killed(&prefix),

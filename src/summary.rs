@@ -45,6 +45,50 @@ fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
 /// The two stamps bounding a stage of a pose message.
 type StagePair = fn(&PoseMsg) -> (u64, u64);
 
+/// The controller's part: capture -> command latency, the ground station's own share
+/// of it (frame sent -> command: the camera's exposure-to-delivery time, or the
+/// synthetic camera's render time, left out), and the modes it went through.
+pub fn control(
+    poses: &[PoseMsg],
+    capture_to_command_ms: &[f64],
+    first_commands: &[(u64, u64)],
+    modes: &[(u64, shm_config::ControlMode)],
+) -> String {
+    let mut out = String::from("controller:\n");
+    out += &line(
+        "capture -> command",
+        spread(capture_to_command_ms.to_vec()),
+        "ms",
+    );
+    let sent: HashMap<u64, u64> = poses
+        .iter()
+        .map(|p| (p.frame_sequence, p.frame_publish_ns))
+        .collect();
+    let own: Vec<f64> = first_commands
+        .iter()
+        .filter_map(|(seq, t)| {
+            let sent = *sent.get(seq)?;
+            (sent > 0 && *t >= sent).then(|| (t - sent) as f64 * 1e-6)
+        })
+        .collect();
+    out += "\n";
+    out += &line("frame sent -> command", spread(own), "ms");
+    out += "\n  modes: ";
+    let t0 = modes.first().map_or(0, |m| m.0);
+    let steps: Vec<String> = modes
+        .iter()
+        .map(|(t, m)| {
+            format!(
+                "{} at {:.1} s",
+                m.name(),
+                t.saturating_sub(t0) as f64 * 1e-9
+            )
+        })
+        .collect();
+    out += &steps.join(" -> ");
+    out
+}
+
 /// The summary text.
 pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
     let mut out = String::new();
@@ -56,6 +100,20 @@ pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
         valid,
         dropped
     );
+    let mut refused: Vec<(String, usize)> = Vec::new();
+    for p in poses.iter().filter(|p| !p.is_valid()) {
+        let name = estimator::Reason::from_code(p.reason)
+            .map_or_else(|| format!("code {}", p.reason), |r| r.name().to_string());
+        match refused.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, k)) => *k += 1,
+            None => refused.push((name, 1)),
+        }
+    }
+    if !refused.is_empty() {
+        refused.sort_by_key(|r| std::cmp::Reverse(r.1));
+        let list: Vec<String> = refused.iter().map(|(n, k)| format!("{n} {k}")).collect();
+        out += &format!("refused: {}\n", list.join(", "));
+    }
     let mut pos_mm = Vec::new();
     let mut att_deg = Vec::new();
     let mut with_ref = 0;

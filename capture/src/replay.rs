@@ -200,6 +200,7 @@ fn paced(
                 source_index: f.index,
                 source_t_ns: f.t_ns,
                 looped: pass > 0 && i == 0,
+                exposure_ns: None,
             };
             let sent = match f.open() {
                 Ok(o) => outlet.send(o.size(), meta, Some(deadline), truth.as_ref(), |buf| {
@@ -243,6 +244,7 @@ fn decode_all(rec: &Recorded, opts: &ReplayOptions) -> anyhow::Result<Vec<Decode
                 source_index: f.index,
                 source_t_ns: f.t_ns,
                 looped: false,
+                exposure_ns: None,
             },
             truth: f.truth.filter(|_| opts.publish_truth),
             pixels: f.open().and_then(|o| {
@@ -283,6 +285,7 @@ fn fast(
             }
             let meta = FrameMeta {
                 looped: pass > 0 && i == 0,
+                exposure_ns: None,
                 ..d.meta
             };
             let sent = match &d.pixels {

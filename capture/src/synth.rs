@@ -194,18 +194,18 @@ pub fn parse_pose(text: &str) -> Result<Pose, String> {
 }
 
 /// The header of truth.csv.
-pub const TRUTH_HEADER: &str = "frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw";
+pub use estimator::records::TRUTH_HEADER;
 
 /// One truth.csv row (no newline), with the samples' precision: 6 decimals for
 /// positions (m), 8 for the quaternion and the angles (rad); qw >= 0.
 pub fn truth_row(info: &FrameInfo) -> String {
-    let p = info.pose.position;
-    let q = info.pose.wxyz();
-    let (roll, pitch, yaw) = info.pose.rpy();
-    format!(
-        "{},{},{},{:.6},{:.6},{:.6},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8}",
-        info.frame, info.t_ns, info.kind, p.x, p.y, p.z, q[0], q[1], q[2], q[3], roll, pitch, yaw
-    )
+    estimator::records::TruthRow {
+        frame: info.frame,
+        t_ns: info.t_ns,
+        kind: info.kind,
+        pose: info.pose,
+    }
+    .csv_line()
 }
 
 /// Writes a packed RGB8 buffer as an 8-bit RGB PNG.

@@ -185,6 +185,35 @@ pub struct TruthRow {
     pub pose: Pose,
 }
 
+/// The header line of truth.csv (the conventions' column order).
+pub const TRUTH_HEADER: &str = "frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw";
+
+impl TruthRow {
+    /// The row as a truth.csv line (no newline): micrometres and 1e-8 rad, the
+    /// precision every writer of the project uses.
+    pub fn csv_line(&self) -> String {
+        let p = self.pose.position;
+        let q = self.pose.wxyz();
+        let (roll, pitch, yaw) = self.pose.rpy();
+        format!(
+            "{},{},{},{:.6},{:.6},{:.6},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8},{:.8}",
+            self.frame,
+            self.t_ns,
+            self.kind,
+            p.x,
+            p.y,
+            p.z,
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+            roll,
+            pitch,
+            yaw
+        )
+    }
+}
+
 /// The 13 standard columns of a pose file.
 pub const POSE_HEADER: [&str; 13] = [
     "frame", "t_ns", "valid", "x", "y", "z", "qw", "qx", "qy", "qz", "roll", "pitch", "yaw",

@@ -23,11 +23,12 @@ pub fn render(title: &str, s: &IntervalSummary) -> String {
     let _ = writeln!(out, "{title}  t={:.1} s  (over {:.2} s)", s.at_s, secs);
     let _ = writeln!(
         out,
-        "rates: frames {:.1}/s  poses {:.1}/s  valid {:.1}/s  references {:.1}/s",
+        "rates: frames {:.1}/s  poses {:.1}/s  valid {:.1}/s  references {:.1}/s  commands {:.1}/s",
         rate(c.frames, secs),
         rate(c.poses, secs),
         rate(c.valid_poses, secs),
-        rate(c.references, secs)
+        rate(c.references, secs),
+        rate(c.commands, secs)
     );
     let _ = writeln!(
         out,

@@ -12,6 +12,7 @@ use crate::display::render;
 use crate::interval_log::IntervalLog;
 use crate::tally::{IntervalSummary, Tally};
 use anyhow::{bail, Context, Result};
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::{WaitSetAttachmentError, WaitSetRunResult};
 use shm_config::bus::{Bus, Ipc};
@@ -61,9 +62,11 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
     let poses = bus.poses()?;
     let frames = bus.frames()?;
     let refs = bus.references()?;
+    let controls = bus.controls()?;
     check_overflow(poses.static_config().has_safe_overflow(), &names.poses)?;
     check_overflow(frames.static_config().has_safe_overflow(), &names.frames)?;
     check_overflow(refs.static_config().has_safe_overflow(), &names.reference)?;
+    check_overflow(controls.static_config().has_safe_overflow(), &names.control)?;
     let sub_err = |what: &'static str| {
         move |e: &dyn std::fmt::Debug| anyhow::anyhow!("subscribing to {what}: {e:?}")
     };
@@ -76,9 +79,14 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
         .subscriber_builder()
         .create()
         .map_err(|e| sub_err("references")(&e))?;
+    let control_sub = controls
+        .subscriber_builder()
+        .create()
+        .map_err(|e| sub_err("commands")(&e))?;
     let pose_listener = bus.listener(&bus.event(&names.poses_event)?)?;
     let frame_listener = bus.listener(&bus.event(&names.frames_event)?)?;
     let ref_listener = bus.listener(&bus.event(&names.reference_event)?)?;
+    let control_listener = bus.listener(&bus.event(&names.control_event)?)?;
 
     let waitset = WaitSetBuilder::new()
         .create::<Ipc>()
@@ -91,6 +99,9 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
         .attach_notification(&frame_listener)
         .map_err(attach)?;
     let _g_ref = waitset.attach_notification(&ref_listener).map_err(attach)?;
+    let _g_control = waitset
+        .attach_notification(&control_listener)
+        .map_err(attach)?;
     // Ticks finer than the period so that --for ends on time.
     let tick = opts.period.min(Duration::from_millis(250));
     let g_tick = waitset.attach_interval(tick).map_err(attach)?;
@@ -121,16 +132,11 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
         let _ = pose_listener.try_wait(|_| {});
         let _ = frame_listener.try_wait(|_| {});
         let _ = ref_listener.try_wait(|_| {});
-        loop {
-            match pose_sub.receive() {
-                Ok(Some(s)) => tally.on_pose(s.payload(), monotonic_ns()),
-                Ok(None) => break,
-                Err(_) => {
-                    receive_errors += 1;
-                    break;
-                }
-            }
-        }
+        let _ = control_listener.try_wait(|_| {});
+        drain(&pose_sub, &mut receive_errors, |p| {
+            tally.on_pose(p, monotonic_ns())
+        });
+        // Frames are `[u8]` slices, which iceoryx2 receives through another impl.
         loop {
             match frame_sub.receive() {
                 Ok(Some(s)) => tally.on_frame(s.user_header()),
@@ -141,16 +147,8 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
                 }
             }
         }
-        loop {
-            match ref_sub.receive() {
-                Ok(Some(s)) => tally.on_reference(s.payload()),
-                Ok(None) => break,
-                Err(_) => {
-                    receive_errors += 1;
-                    break;
-                }
-            }
-        }
+        drain(&ref_sub, &mut receive_errors, |r| tally.on_reference(r));
+        drain(&control_sub, &mut receive_errors, |c| tally.on_command(c));
         if id.has_event_from(&g_tick) {
             let done = opts.duration.is_some_and(|d| start.elapsed() >= d);
             if last_roll.elapsed() >= opts.period || done {
@@ -189,6 +187,23 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
         eprintln!("perf monitor: {receive_errors} receive errors (publisher gone mid-read?)");
     }
     Ok(total)
+}
+
+/// Takes every message waiting on `sub`; a receive error is counted and ends the drain.
+fn drain<T>(sub: &Subscriber<Ipc, T, ()>, errors: &mut u64, mut take: impl FnMut(&T))
+where
+    T: std::fmt::Debug + ZeroCopySend,
+{
+    loop {
+        match sub.receive() {
+            Ok(Some(s)) => take(s.payload()),
+            Ok(None) => break,
+            Err(_) => {
+                *errors += 1;
+                break;
+            }
+        }
+    }
 }
 
 fn show(s: &IntervalSummary, tty: bool, prefix: &Prefix) {

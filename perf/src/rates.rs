@@ -60,6 +60,8 @@ pub struct Counts {
     pub references: u64,
     /// Poses whose capture->pose latency exceeded the configured budget.
     pub over_budget: u64,
+    /// Commands of the landing controller seen.
+    pub commands: u64,
 }
 
 impl Counts {
@@ -72,6 +74,7 @@ impl Counts {
         self.valid_poses += o.valid_poses;
         self.estimator_dropped += o.estimator_dropped;
         self.poses_lost += o.poses_lost;
+        self.commands += o.commands;
         self.references += o.references;
         self.over_budget += o.over_budget;
     }

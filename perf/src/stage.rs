@@ -25,11 +25,14 @@ pub enum Stage {
     CaptureToPose,
     /// Pose sent -> this monitor received it (the pose hop; measured here).
     PoseHop,
+    /// Source handed the frame out -> the controller's command from its pose: the
+    /// latency the vehicle feels (from each `ControlCommand`, not from poses).
+    CaptureToCommand,
 }
 
 impl Stage {
     /// Every stage, in pipeline order (the order of tables and plot legends).
-    pub const ALL: [Stage; 7] = [
+    pub const ALL: [Stage; 8] = [
         Stage::CaptureToPublish,
         Stage::PublishToReceive,
         Stage::ReceiveToStart,
@@ -37,6 +40,7 @@ impl Stage {
         Stage::EndToPosePublish,
         Stage::CaptureToPose,
         Stage::PoseHop,
+        Stage::CaptureToCommand,
     ];
 
     /// The tag of the stage's histograms in an interval log: no spaces, commas or '='
@@ -50,6 +54,7 @@ impl Stage {
             Stage::EndToPosePublish => "end_to_pose_publish",
             Stage::CaptureToPose => "capture_to_pose",
             Stage::PoseHop => "pose_hop",
+            Stage::CaptureToCommand => "capture_to_command",
         }
     }
 
@@ -63,6 +68,7 @@ impl Stage {
             Stage::EndToPosePublish => "end->pose publish",
             Stage::CaptureToPose => "capture->pose",
             Stage::PoseHop => "pose hop",
+            Stage::CaptureToCommand => "capture->command",
         }
     }
 

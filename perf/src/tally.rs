@@ -9,9 +9,9 @@ use crate::accuracy::{Accuracy, ANGLE_TAG, POSITION_TAG};
 use crate::interval_log::{IntervalLog, LogError};
 use crate::latency::{new_histogram, StageHistograms, Summary};
 use crate::rates::{poses_lost, Counts, SequenceTracker};
-use crate::stage::{pose_spans, Stage};
+use crate::stage::{pose_spans, span_ns, Stage};
 use hdrhistogram::Histogram;
-use shm_config::messages::{FrameHeader, PoseMsg, ReferencePose};
+use shm_config::messages::{ControlCommand, FrameHeader, PoseMsg, ReferencePose};
 use std::io::Write;
 use std::time::Duration;
 
@@ -109,6 +109,15 @@ impl Tally {
             c.over_budget += 1;
         }
         self.accuracy.add_pose(*p);
+    }
+
+    /// A command of the landing controller: capture of the pose it came from to the
+    /// command ([`Stage::CaptureToCommand`]).
+    pub fn on_command(&mut self, c: &ControlCommand) {
+        self.counts.commands += 1;
+        if let Some(ns) = span_ns(c.pose_capture_ns, c.t_ns) {
+            self.interval.record(Stage::CaptureToCommand, ns);
+        }
     }
 
     /// A frame header taken off the frame service.

@@ -189,6 +189,12 @@ impl Bus {
         self.messages(&self.names.vehicle, 1)
     }
 
+    /// The carrier (the target in the mocap world, with its velocity); a late
+    /// subscriber gets the latest one.
+    pub fn carrier(&self) -> Result<MessageService<ReferencePose>, BusError> {
+        self.messages(&self.names.carrier, 1)
+    }
+
     /// Commands of the landing controller; a late subscriber gets the latest one.
     pub fn controls(&self) -> Result<MessageService<ControlCommand>, BusError> {
         self.messages(&self.names.control, 1)

@@ -11,6 +11,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::names::Prefix;
 
+pub mod bridge;
+pub mod flight;
+pub use bridge::{BridgeConfig, GpsInput, GpsLink, MocapInput, Placement};
+pub use flight::{ControllerProcess, MavlinkOutput, VehicleProcess};
+
 /// The config `groundstation demo` and the tests start from (no paths in it).
 pub const EMBEDDED_DEFAULT: &str = include_str!("default.toml");
 
@@ -54,6 +59,12 @@ pub struct SystemConfig {
     pub supervisor: SupervisorConfig,
     #[serde(default)]
     pub realtime: RealtimeConfig,
+    #[serde(default)]
+    pub bridge: BridgeConfig,
+    #[serde(default)]
+    pub controller: ControllerProcess,
+    #[serde(default)]
+    pub vehicle: VehicleProcess,
 }
 
 /// Scheduling of the time-critical processes (frame source and estimator).
@@ -525,6 +536,34 @@ impl SystemConfig {
                 "realtime.priority",
                 format!("must be 0..=99, got {}", self.realtime.priority),
             ));
+        }
+        self.bridge.check().map_err(|(key, why)| bad(key, why))?;
+        self.controller
+            .check()
+            .map_err(|(key, why)| bad(key, why))?;
+        self.vehicle.check().map_err(|(key, why)| bad(key, why))?;
+        if self.vehicle.enabled {
+            let follows = matches!(
+                self.source,
+                SourceConfig::Synth {
+                    follow_vehicle: true,
+                    ..
+                }
+            );
+            if !follows {
+                return Err(bad(
+                    "vehicle.enabled",
+                    "needs the synthetic camera to follow it ([source] kind = \"synth\", follow_vehicle = true)".into(),
+                ));
+            }
+            let plan = self.controller.law.plan.surface_height;
+            let world = self.vehicle.world.carrier.surface_height_m;
+            if self.controller.enabled && (plan - world).abs() > 1e-9 {
+                return Err(bad(
+                    "controller.law.plan.surface_height",
+                    format!("({plan} m) differs from vehicle.world.carrier.surface_height_m ({world} m): the controller would land on a surface that is not there"),
+                ));
+            }
         }
         let sup = &self.supervisor;
         if sup.restart_backoff_ms == 0 || sup.restart_backoff_ms > sup.restart_backoff_max_ms {

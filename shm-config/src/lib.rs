@@ -9,13 +9,17 @@
 //! - [`names`]: the process-set prefix and every service name.
 //! - [`config`]: the system config file (TOML), validated, naming bad keys.
 //! - [`bus`]: opening the services with identical QoS; dead-node and file cleanup.
+//! - [`ports`]: typed publisher + notifier ([`Outlet`]) and subscriber + listener ([`Inlet`]).
 //! - [`sched`]: real-time scheduling of the time-critical processes.
+//! - [`node`]: a process's start: config and prefix, setup errors as exit code 2.
 
 pub mod bus;
 pub mod clock;
 pub mod config;
 pub mod messages;
 pub mod names;
+pub mod node;
+pub mod ports;
 pub mod sched;
 
 pub use bus::{Bus, BusError, LeftoverGuard};
@@ -23,9 +27,11 @@ pub use clock::monotonic_ns;
 pub use config::{ConfigError, ServiceLimits, SourceConfig, SystemConfig};
 pub use messages::{
     ControlCommand, ControlMode, FrameHeader, IntegerSourceCode, PixelFormat, PoseMsg,
-    ReferencePose, ReferenceSource,
+    ReferencePose, ReferenceSource, CMD_STATE_VALID, REF_HAS_SIGMA, REF_HAS_VELOCITY, REF_OCCLUDED,
+    REF_POSITION_ONLY,
 };
 pub use names::{Prefix, ServiceNames};
+pub use ports::{Inlet, Outlet};
 
 /// Exit code by which a process of the set says its setup failed (bad config,
 /// missing input or device): restarting cannot help, so the launcher does not.

@@ -226,88 +226,181 @@ impl ReferenceSource {
     }
 }
 
+/// Reference flag: position only (GPS without attitude): `quaternion_wxyz` is not set.
+pub const REF_POSITION_ONLY: u32 = 1;
+/// Reference flag: `velocity` holds a velocity (m/s, in the frame of `position`).
+pub const REF_HAS_VELOCITY: u32 = 2;
+/// Reference flag: `sigma` holds a 1-sigma uncertainty.
+pub const REF_HAS_SIGMA: u32 = 4;
+/// Reference flag: some markers of a tracked body were occluded (mocap).
+pub const REF_OCCLUDED: u32 = 8;
+
 /// An external measurement of the camera pose in the target frame (motion capture,
-/// GPS, or the truth of a recording), used to seed the fringe integers.
+/// GPS, or the truth of a recording), used to seed the fringe integers and, by the
+/// controller, where the target is not in view. On the carrier service the same
+/// layout carries the target's own pose and velocity in the mocap world.
+///
+/// The flags default to 0, which means "a full pose, nothing else": a truth pose of a
+/// recording needs no flag at all.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("groundstation::ReferencePose.v1")]
+#[type_name("groundstation::ReferencePose.v2")]
 #[repr(C)]
 pub struct ReferencePose {
     /// Counts the references of this publisher.
     pub sequence: u64,
     /// When the pose held (monotonic ns; for truth, the frame's `capture_ns`).
     pub t_ns: u64,
+    /// The sensor's own time of the measurement (Vicon frame number times its period,
+    /// NatNet timestamp, GPS time of fix, ns), 0 when it has none.
+    pub sensor_t_ns: u64,
+    /// When the bridge received the datagram or sentence (monotonic ns), 0 if unknown.
+    pub receive_ns: u64,
     /// When it was published.
     pub publish_ns: u64,
     pub position: [f64; 3],
-    /// R_TC as (qw, qx, qy, qz).
+    /// R_TC as (qw, qx, qy, qz), unless [`REF_POSITION_ONLY`].
     pub quaternion_wxyz: [f64; 4],
+    /// m/s, with [`REF_HAS_VELOCITY`].
+    pub velocity: [f64; 3],
+    /// 1-sigma position (m) then attitude (rad) uncertainty, with [`REF_HAS_SIGMA`].
+    pub sigma: [f64; 6],
     /// [`ReferenceSource`] as u32.
     pub source: u32,
-    pub _reserved: u32,
+    /// `REF_*` bits.
+    pub flags: u32,
+    /// GPS fix quality as NMEA GGA gives it (1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK
+    /// float); 0 for motion capture and truth.
+    pub fix: u32,
+    /// Mocap: mean marker residual, m. GPS: HDOP. 0 when unknown.
+    pub residual: f32,
 }
 
 impl ReferencePose {
     pub fn source(&self) -> Option<ReferenceSource> {
         ReferenceSource::from_u32(self.source)
     }
+
+    /// True when the reference carries an attitude (not [`REF_POSITION_ONLY`]).
+    pub fn has_attitude(&self) -> bool {
+        self.flags & REF_POSITION_ONLY == 0
+    }
+
+    /// The velocity, when the reference carries one.
+    pub fn velocity(&self) -> Option<[f64; 3]> {
+        (self.flags & REF_HAS_VELOCITY != 0).then_some(self.velocity)
+    }
+
+    /// The uncertainty, when the reference carries one.
+    pub fn sigma(&self) -> Option<[f64; 6]> {
+        (self.flags & REF_HAS_SIGMA != 0).then_some(self.sigma)
+    }
 }
 
-/// What a [`ControlCommand`] asks of the vehicle.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The mode the landing controller is in (what a [`ControlCommand`] was made for).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u32)]
 pub enum ControlMode {
-    /// Motors off / no command.
+    /// Motors off / no command yet.
     Idle = 0,
-    Hover = 1,
-    /// Track `position_setpoint`.
-    Position = 2,
-    /// Track `velocity_setpoint`.
-    Velocity = 3,
-    Land = 4,
-    /// Abort: climb and hold.
-    Abort = 5,
+    /// Flying to the reference waypoint: the target is not in view yet.
+    Search = 1,
+    /// The target is in view; waiting for enough consecutive valid poses.
+    Acquire = 2,
+    /// Holding the setpoint above the target.
+    Hover = 3,
+    /// Descending towards the landing surface.
+    Descend = 4,
+    /// Contact with the surface detected; thrust being cut.
+    Touchdown = 5,
+    /// The target was lost: holding on the reference (or level), never descending.
+    Hold = 6,
+    /// The target stayed lost: climbing to find it again.
+    Climb = 7,
+    /// Landed and disarmed.
+    Disarmed = 8,
 }
 
 impl ControlMode {
+    pub const ALL: [ControlMode; 9] = [
+        Self::Idle,
+        Self::Search,
+        Self::Acquire,
+        Self::Hover,
+        Self::Descend,
+        Self::Touchdown,
+        Self::Hold,
+        Self::Climb,
+        Self::Disarmed,
+    ];
+
     pub fn from_u32(v: u32) -> Option<Self> {
-        match v {
-            0 => Some(Self::Idle),
-            1 => Some(Self::Hover),
-            2 => Some(Self::Position),
-            3 => Some(Self::Velocity),
-            4 => Some(Self::Land),
-            5 => Some(Self::Abort),
-            _ => None,
+        Self::ALL.get(v as usize).copied()
+    }
+
+    /// The name logs and summaries print.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Idle => "idle",
+            Self::Search => "search",
+            Self::Acquire => "acquire",
+            Self::Hover => "hover",
+            Self::Descend => "descend",
+            Self::Touchdown => "touchdown",
+            Self::Hold => "hold",
+            Self::Climb => "climb",
+            Self::Disarmed => "disarmed",
         }
     }
 }
 
-/// A command of the landing controller (target frame, SI units).
+/// Command flag: the controller had a state estimate it trusts (a valid pose or a
+/// fresh reference) when it made this command.
+pub const CMD_STATE_VALID: u32 = 1;
+
+/// A command of the landing controller: the attitude and collective thrust an
+/// autopilot's inner loop tracks (MAVLink SET_ATTITUDE_TARGET), with the setpoints it
+/// came from. Target-frame axes, SI units.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("groundstation::ControlCommand.v1")]
+#[type_name("groundstation::ControlCommand.v2")]
 #[repr(C)]
 pub struct ControlCommand {
     pub sequence: u64,
     /// When the command was computed.
     pub t_ns: u64,
-    /// `PoseMsg::frame_sequence` the command was computed from.
+    /// `PoseMsg::frame_sequence` of the newest pose the command used.
     pub pose_sequence: u64,
-    /// m.
+    /// `PoseMsg::capture_ns` of that pose: `t_ns - pose_capture_ns` is capture to
+    /// command, the latency the loop feels.
+    pub pose_capture_ns: u64,
+    /// When the command was sent.
+    pub publish_ns: u64,
+    /// Camera position setpoint in T, m.
     pub position_setpoint: [f64; 3],
     /// m/s.
     pub velocity_setpoint: [f64; 3],
-    /// rad.
+    /// Desired body attitude R_TB (body FLU in target axes) as (qw, qx, qy, qz).
+    pub attitude_wxyz: [f64; 4],
+    /// Camera yaw setpoint of the conventions, rad.
     pub yaw_setpoint: f64,
     /// Collective thrust, N.
     pub thrust: f64,
     /// [`ControlMode`] as u32.
     pub mode: u32,
-    pub _reserved: u32,
+    /// `CMD_*` bits.
+    pub flags: u32,
 }
 
 impl ControlCommand {
     pub fn mode(&self) -> Option<ControlMode> {
         ControlMode::from_u32(self.mode)
+    }
+
+    /// Capture of the pose it came from to this command, ns (0 without a pose).
+    pub fn capture_to_command_ns(&self) -> u64 {
+        if self.pose_capture_ns == 0 {
+            return 0;
+        }
+        self.t_ns.saturating_sub(self.pose_capture_ns)
     }
 }
 
@@ -330,7 +423,10 @@ mod tests {
         assert!("rgb".parse::<PixelFormat>().is_err());
         assert_eq!(ReferenceSource::from_u32(4), Some(ReferenceSource::Truth));
         assert_eq!(ReferenceSource::from_u32(9), None);
-        assert_eq!(ControlMode::from_u32(6), None);
+        assert_eq!(ControlMode::from_u32(9), None);
+        for m in ControlMode::ALL {
+            assert_eq!(ControlMode::from_u32(m as u32), Some(m));
+        }
         assert_eq!(
             IntegerSourceCode::from_u8(3),
             Some(IntegerSourceCode::Tracked)
@@ -365,7 +461,13 @@ mod tests {
             std::mem::size_of::<PoseMsg>(),
             8 * 8 + 16 * 8 + 4 + 2 + 5 + 5
         );
-        assert_eq!(std::mem::size_of::<ReferencePose>(), 3 * 8 + 7 * 8 + 8);
-        assert_eq!(std::mem::size_of::<ControlCommand>(), 3 * 8 + 8 * 8 + 8);
+        assert_eq!(
+            std::mem::size_of::<ReferencePose>(),
+            5 * 8 + (3 + 4 + 3 + 6) * 8 + 4 * 4
+        );
+        assert_eq!(
+            std::mem::size_of::<ControlCommand>(),
+            5 * 8 + (3 + 3 + 4 + 2) * 8 + 8
+        );
     }
 }

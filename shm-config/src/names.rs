@@ -101,6 +101,13 @@ pub struct ServiceNames {
     pub reference_event: String,
     /// `ReferencePose` of a simulated vehicle: where the synthetic camera is.
     pub vehicle: String,
+    /// Signalled after each vehicle pose is sent.
+    pub vehicle_event: String,
+    /// `ReferencePose` of the target in the mocap world, with its velocity: the
+    /// moving carrier, as the bridge tracks it (or the simulator knows it).
+    pub carrier: String,
+    /// Signalled after each carrier state is sent.
+    pub carrier_event: String,
     /// Latency summaries of the monitor.
     pub latency: String,
     /// `ControlCommand` of the landing controller.
@@ -120,6 +127,9 @@ impl ServiceNames {
             reference: format!("{p}/reference"),
             reference_event: format!("{p}/reference/event"),
             vehicle: format!("{p}/vehicle"),
+            vehicle_event: format!("{p}/vehicle/event"),
+            carrier: format!("{p}/carrier"),
+            carrier_event: format!("{p}/carrier/event"),
             latency: format!("{p}/latency"),
             control: format!("{p}/control"),
             control_event: format!("{p}/control/event"),
@@ -127,7 +137,7 @@ impl ServiceNames {
     }
 
     /// All names, for listing and removal.
-    pub fn all(&self) -> [&str; 10] {
+    pub fn all(&self) -> [&str; 13] {
         [
             &self.frames,
             &self.frames_event,
@@ -136,6 +146,9 @@ impl ServiceNames {
             &self.reference,
             &self.reference_event,
             &self.vehicle,
+            &self.vehicle_event,
+            &self.carrier,
+            &self.carrier_event,
             &self.latency,
             &self.control,
             &self.control_event,

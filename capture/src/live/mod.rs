@@ -91,6 +91,9 @@ pub struct LiveStats {
     pub last_ns: u64,
 }
 
+/// A vehicle pose with the time it held.
+type Stamped = (Pose, u64);
+
 /// A synthetic camera ready to publish: renderer built, services open.
 pub struct LiveSynth<'a> {
     bus: &'a Bus,
@@ -98,8 +101,12 @@ pub struct LiveSynth<'a> {
     outlet: FrameOutlet,
     pool: rayon::ThreadPool,
     opts: LiveOptions,
-    /// The vehicle's poses (with `follow_vehicle`) and the newest one seen.
-    vehicle: Option<(MessageSubscriber<ReferencePose>, Option<Pose>)>,
+    /// The vehicle's poses (with `follow_vehicle`) and the newest one seen, with
+    /// the time it held.
+    vehicle: Option<(MessageSubscriber<ReferencePose>, Option<Stamped>)>,
+    /// Recent render time, ns (a following camera starts rendering this long before
+    /// its deadline, so the pose it renders is as fresh as it can be).
+    render_ns: u64,
 }
 
 impl<'a> LiveSynth<'a> {
@@ -122,6 +129,7 @@ impl<'a> LiveSynth<'a> {
             opts: opts.clone(),
             bus,
             vehicle,
+            render_ns: 0,
         })
     }
 
@@ -171,6 +179,7 @@ impl<'a> LiveSynth<'a> {
                     source_index: k,
                     source_t_ns: t_ns,
                     looped: pass > 0 && k == 0,
+                    exposure_ns: None,
                 };
                 let sent = self.frame(meta, deadline, stats)?;
                 let now = clock::monotonic_ns();
@@ -191,19 +200,34 @@ impl<'a> LiveSynth<'a> {
     }
 
     /// Renders the next frame into a loaned sample and publishes it at `deadline`.
+    ///
+    /// A camera following a vehicle is exposed when it samples the vehicle's pose: it
+    /// waits until one render time before the deadline, takes the newest pose, and the
+    /// frame carries that pose's time as its capture time (what a real camera's
+    /// exposure stamp is); it is published as soon as it is rendered.
     fn frame(
         &mut self,
-        meta: FrameMeta,
-        deadline: u64,
+        mut meta: FrameMeta,
+        mut deadline: u64,
         stats: &mut LiveStats,
     ) -> anyhow::Result<Sent> {
         let size = (self.source.width(), self.source.height());
+        if self.vehicle.is_some() {
+            clock::sleep_until_ns(deadline.saturating_sub(self.render_ns));
+        }
         let pose = match self.source.next_pose() {
             Ok(p) => match &mut self.vehicle {
                 None => Ok(p),
-                Some((sub, newest)) => newest_vehicle_pose(sub, newest).ok_or(SynthError::NoPose {
-                    frame: meta.source_index,
-                }),
+                Some((sub, newest)) => match newest_vehicle_pose(sub, newest) {
+                    Some((pose, t_ns)) => {
+                        meta.exposure_ns = Some(t_ns);
+                        deadline = 0;
+                        Ok(pose)
+                    }
+                    None => Err(SynthError::NoPose {
+                        frame: meta.source_index,
+                    }),
+                },
             },
             Err(e) => Err(e),
         };
@@ -216,15 +240,22 @@ impl<'a> LiveSynth<'a> {
             }
         };
         let truth = self.opts.publish_truth.then_some(pose);
-        let (source, pool) = (&mut self.source, &self.pool);
+        let (source, pool, render_ns) = (&mut self.source, &self.pool, &mut self.render_ns);
+        let deadline = (deadline > 0).then_some(deadline);
         self.outlet
-            .send(size, meta, Some(deadline), truth.as_ref(), |buf| {
+            .send(size, meta, deadline, truth.as_ref(), |buf| {
                 let t0 = clock::monotonic_ns();
                 // On the render pool: this thread sleeps until the frame is done.
                 let done = pool.install(|| source.next_frame_at(&pose, buf));
                 let took = clock::monotonic_ns() - t0;
                 stats.render_total_ns += took;
                 stats.render_max_ns = stats.render_max_ns.max(took);
+                // A slow mean: one slow frame must not make every later one early.
+                *render_ns = if *render_ns == 0 {
+                    took
+                } else {
+                    (*render_ns * 7 + took) / 8
+                };
                 done.map(|_| ())
             })
     }
@@ -235,8 +266,8 @@ impl<'a> LiveSynth<'a> {
 /// is skipped, never rendered).
 fn newest_vehicle_pose(
     sub: &MessageSubscriber<ReferencePose>,
-    newest: &mut Option<Pose>,
-) -> Option<Pose> {
+    newest: &mut Option<Stamped>,
+) -> Option<Stamped> {
     while let Ok(Some(r)) = sub.receive() {
         let [w, x, y, z] = r.quaternion_wxyz;
         let norm = (w * w + x * x + y * y + z * z).sqrt();
@@ -247,7 +278,8 @@ fn newest_vehicle_pose(
             .all(|v| v.is_finite());
         if finite && (norm - 1.0).abs() < 1e-3 {
             let [px, py, pz] = r.position;
-            *newest = Some(Pose::from_wxyz(Vector3::new(px, py, pz), w, x, y, z));
+            let pose = Pose::from_wxyz(Vector3::new(px, py, pz), w, x, y, z);
+            *newest = Some((pose, r.t_ns));
         }
     }
     *newest

@@ -23,6 +23,9 @@ pub struct FrameMeta {
     pub source_index: u64,
     pub source_t_ns: u64,
     pub looped: bool,
+    /// When the frame was exposed, if known before it is sent (a synthetic camera
+    /// following a vehicle renders the pose the vehicle had then); None: at sending.
+    pub exposure_ns: Option<u64>,
 }
 
 /// Publishes frames and reference poses; counts sequences.
@@ -149,7 +152,7 @@ impl FrameOutlet {
         if let Some(d) = deadline_ns {
             clock::sleep_until_ns(d);
         }
-        let capture_ns = clock::monotonic_ns();
+        let capture_ns = meta.exposure_ns.unwrap_or_else(clock::monotonic_ns);
         if let Some(pose) = truth {
             self.publish_reference(pose, capture_ns)?;
         }
@@ -207,7 +210,7 @@ impl FrameOutlet {
             position: [p.x, p.y, p.z],
             quaternion_wxyz: pose.wxyz(),
             source: ReferenceSource::Truth as u32,
-            _reserved: 0,
+            ..ReferencePose::default()
         };
         self.reference_sequence += 1;
         self.references

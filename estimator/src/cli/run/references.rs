@@ -20,6 +20,11 @@ pub struct References {
 
 impl References {
     pub fn push(&mut self, r: ReferencePose) {
+        // The integers need the whole pose: a position-only reference (GPS without
+        // attitude) cannot seed the roll and pitch fringes.
+        if !r.has_attitude() {
+            return;
+        }
         let finite = r
             .position
             .iter()
