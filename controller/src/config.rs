@@ -249,9 +249,7 @@ impl Default for ModesConfig {
             lost_timeout_s: 0.4,
             climb_timeout_s: 2.0,
             climb_rate: 0.3,
-            // The moire estimator's range ends near 1.2 m (the fine fringes wash out):
-            // climbing higher to find the target would lose it for good.
-            climb_ceiling: 1.1,
+            climb_ceiling: 2.5,
             reference_timeout_s: 0.3,
             velocity_decay_s: 0.5,
             descend_max_pose_age_s: 0.17,

@@ -71,6 +71,41 @@ pub fn pose_error(p: [f64; 3], q: [f64; 4], rp: [f64; 3], rq: [f64; 4]) -> Optio
     })
 }
 
+/// Moire minus reference per axis of T: the cross-check of a live reference (a
+/// bias along one axis shows here, where the distance alone would hide its sign).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AxisErrors {
+    /// Sum of the signed differences x, y, z, m.
+    pub sum_m: [f64; 3],
+    /// Largest |difference| per axis, m.
+    pub max_abs_m: [f64; 3],
+    pub n: u64,
+}
+
+impl AxisErrors {
+    pub fn add(&mut self, d: [f64; 3]) {
+        for (i, v) in d.iter().enumerate() {
+            self.sum_m[i] += v;
+            self.max_abs_m[i] = self.max_abs_m[i].max(v.abs());
+        }
+        self.n += 1;
+    }
+
+    pub fn merge(&mut self, o: &AxisErrors) {
+        for i in 0..3 {
+            self.sum_m[i] += o.sum_m[i];
+            self.max_abs_m[i] = self.max_abs_m[i].max(o.max_abs_m[i]);
+        }
+        self.n += o.n;
+    }
+
+    /// Mean signed difference per axis, m (zeros when empty).
+    pub fn mean_m(&self) -> [f64; 3] {
+        let n = self.n.max(1) as f64;
+        self.sum_m.map(|s| s / n)
+    }
+}
+
 /// References kept for pairing (a few seconds at motion-capture rates).
 const REFERENCES_KEPT: usize = 1024;
 /// Valid poses kept waiting for a late reference.
@@ -88,6 +123,8 @@ pub struct Accuracy {
     pub angle_urad: Histogram<u64>,
     /// Poses that could not be scored (corrupt values).
     pub unscorable: u64,
+    /// Moire minus reference, per axis.
+    pub axes: AxisErrors,
 }
 
 impl Accuracy {
@@ -101,6 +138,7 @@ impl Accuracy {
             position_um: new_histogram(),
             angle_urad: new_histogram(),
             unscorable: 0,
+            axes: AxisErrors::default(),
         }
     }
 
@@ -154,6 +192,8 @@ impl Accuracy {
         let e = pose_error(p.position, p.quaternion_wxyz, r.position, r.quaternion_wxyz);
         match e {
             Some(e) => {
+                self.axes
+                    .add([0, 1, 2].map(|i| p.position[i] - r.position[i]));
                 record(&mut self.position_um, (e.position_m * 1e6).round() as u64);
                 record(&mut self.angle_urad, (e.angle_rad * 1e6).round() as u64);
             }
@@ -172,6 +212,7 @@ impl Accuracy {
         self.position_um.reset();
         self.angle_urad.reset();
         self.unscorable = 0;
+        self.axes = AxisErrors::default();
     }
 }
 

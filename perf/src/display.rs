@@ -66,6 +66,18 @@ pub fn render(title: &str, s: &IntervalSummary) -> String {
             a.angle_p99_rad.to_degrees(),
             a.angle_max_rad.to_degrees()
         );
+        let mean = a.axes.mean_m();
+        let max = a.axes.max_abs_m;
+        let _ = writeln!(
+            out,
+            "moire - reference per axis: mean x {:+.3} y {:+.3} z {:+.3} mm; max |x| {:.3} |y| {:.3} |z| {:.3} mm",
+            mean[0] * 1e3,
+            mean[1] * 1e3,
+            mean[2] * 1e3,
+            max[0] * 1e3,
+            max[1] * 1e3,
+            max[2] * 1e3
+        );
     } else if c.references > 0 {
         let _ = writeln!(
             out,

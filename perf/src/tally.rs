@@ -5,7 +5,7 @@
 //! has its own histograms and counts (the live view and the interval log); at the end of
 //! an interval they are added into the run's totals (the final summary) and reset.
 
-use crate::accuracy::{Accuracy, ANGLE_TAG, POSITION_TAG};
+use crate::accuracy::{Accuracy, AxisErrors, ANGLE_TAG, POSITION_TAG};
 use crate::interval_log::{IntervalLog, LogError};
 use crate::latency::{new_histogram, StageHistograms, Summary};
 use crate::rates::{poses_lost, Counts, SequenceTracker};
@@ -25,10 +25,12 @@ pub struct AccuracySummary {
     pub angle_p50_rad: f64,
     pub angle_p99_rad: f64,
     pub angle_max_rad: f64,
+    /// Moire minus reference per axis (mean signed, max |.|).
+    pub axes: AxisErrors,
 }
 
 impl AccuracySummary {
-    fn of(position_um: &Histogram<u64>, angle_urad: &Histogram<u64>) -> Self {
+    fn of(position_um: &Histogram<u64>, angle_urad: &Histogram<u64>, axes: AxisErrors) -> Self {
         if position_um.is_empty() {
             return Self::default();
         }
@@ -41,6 +43,7 @@ impl AccuracySummary {
             angle_p50_rad: q(angle_urad, 0.5),
             angle_p99_rad: q(angle_urad, 0.99),
             angle_max_rad: angle_urad.max() as f64 * 1e-6,
+            axes,
         }
     }
 }
@@ -69,6 +72,7 @@ pub struct Tally {
     accuracy: Accuracy,
     total_position_um: Histogram<u64>,
     total_angle_urad: Histogram<u64>,
+    total_axes: AxisErrors,
     run_seconds: f64,
 }
 
@@ -87,6 +91,7 @@ impl Tally {
             accuracy: Accuracy::new(tolerance_ns),
             total_position_um: new_histogram(),
             total_angle_urad: new_histogram(),
+            total_axes: AxisErrors::default(),
             run_seconds: 0.0,
         }
     }
@@ -149,7 +154,11 @@ impl Tally {
                 .map(|s| (*s, self.interval.summary(*s)))
                 .collect(),
             counts: self.counts,
-            accuracy: AccuracySummary::of(&self.accuracy.position_um, &self.accuracy.angle_urad),
+            accuracy: AccuracySummary::of(
+                &self.accuracy.position_um,
+                &self.accuracy.angle_urad,
+                self.accuracy.axes,
+            ),
         };
         if let Some(log) = log {
             let start = Duration::from_secs_f64((at_s - seconds).max(0.0));
@@ -172,6 +181,7 @@ impl Tally {
         self.counts = Counts::default();
         let _ = self.total_position_um.add(&self.accuracy.position_um);
         let _ = self.total_angle_urad.add(&self.accuracy.angle_urad);
+        self.total_axes.merge(&self.accuracy.axes);
         self.accuracy.reset_histograms();
         self.run_seconds += seconds;
         Ok(summary)
@@ -187,7 +197,11 @@ impl Tally {
                 .map(|s| (*s, self.total.summary(*s)))
                 .collect(),
             counts: self.total_counts,
-            accuracy: AccuracySummary::of(&self.total_position_um, &self.total_angle_urad),
+            accuracy: AccuracySummary::of(
+                &self.total_position_um,
+                &self.total_angle_urad,
+                self.total_axes,
+            ),
         }
     }
 }
@@ -257,6 +271,11 @@ mod tests {
         assert!((stage(Stage::PoseHop).max as f64 - 100_000.0).abs() < 100.0);
         assert_eq!(s.accuracy.scored, 1);
         assert!((s.accuracy.position_max_m - 0.003).abs() < 1e-5);
+        // The pose is 3 mm BELOW its reference: the per-axis cross-check keeps the sign.
+        let mean = s.accuracy.axes.mean_m();
+        assert!(mean[0].abs() < 1e-12 && mean[1].abs() < 1e-12);
+        assert!((mean[2] + 0.003).abs() < 1e-12, "{mean:?}");
+        assert!((s.accuracy.axes.max_abs_m[2] - 0.003).abs() < 1e-12);
 
         // The next interval starts empty; the total keeps everything.
         let s2 = t.roll(2.0, 1.0, Some(&mut log)).unwrap();

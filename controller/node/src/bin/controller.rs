@@ -6,10 +6,7 @@
 //! it came from), and talks MAVLink to a real autopilot when `[controller.mavlink]` is
 //! set. The launcher starts it when `[controller] enabled = true`.
 
-use std::path::PathBuf;
-
 use clap::Parser;
-use shm_config::{node, Prefix};
 
 #[derive(Parser)]
 #[command(
@@ -17,19 +14,13 @@ use shm_config::{node, Prefix};
     after_help = "Examples:\n  controller --config config/flight-moving.toml      # as the launcher runs it\n  groundstation demo                                  # the whole loop, simulated"
 )]
 struct Cli {
-    /// System config (TOML); default: the embedded one.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Process-set prefix (overrides the config's).
-    #[arg(long)]
-    prefix: Option<Prefix>,
+    #[command(flatten)]
+    node: controller_node::args::NodeArgs,
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    let (cfg, prefix) =
-        node::or_setup_exit("controller", node::load(cli.config.as_deref(), cli.prefix));
-    shm_config::sched::apply(&cfg.realtime, "controller");
+    let (cfg, prefix) = cli.node.setup("controller");
     let s = controller_node::pilot::run(&cfg, &prefix)?;
     eprintln!(
         "controller: {} poses ({} valid), {} references, {} carrier reports ({} refused), {} commands",

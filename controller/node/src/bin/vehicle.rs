@@ -6,10 +6,7 @@
 //! Tracker datagrams of the vehicle and carrier to the bridge. Exits 0 once the
 //! vehicle has rested on what it landed on (which ends the process set).
 
-use std::path::PathBuf;
-
 use clap::Parser;
-use shm_config::{node, Prefix};
 
 #[derive(Parser)]
 #[command(
@@ -17,19 +14,13 @@ use shm_config::{node, Prefix};
     after_help = "The world (airframe, autopilot gains, carrier, wind, start) is the config's [vehicle.world].\nExample:\n  vehicle --config config/flight-moving.toml"
 )]
 struct Cli {
-    /// System config (TOML); default: the embedded one.
-    #[arg(long)]
-    config: Option<PathBuf>,
-    /// Process-set prefix (overrides the config's).
-    #[arg(long)]
-    prefix: Option<Prefix>,
+    #[command(flatten)]
+    node: controller_node::args::NodeArgs,
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    let (cfg, prefix) =
-        node::or_setup_exit("vehicle", node::load(cli.config.as_deref(), cli.prefix));
-    shm_config::sched::apply(&cfg.realtime, "vehicle");
+    let (cfg, prefix) = cli.node.setup("vehicle");
     let o = controller_node::vehicle::run(&cfg, &prefix)?;
     let end = match (&o.touchdown, o.interrupted) {
         (_, true) => "stopped",
