@@ -122,8 +122,10 @@ proptest! {
         let GpsSentence::Gga(f) = parse_sentence(sentence(&body).as_bytes()).unwrap() else { panic!() };
         prop_assert!((f.lat_deg - lat).abs() < 1e-6);
         prop_assert!((f.lon_deg + lon).abs() < 1e-6);
-        // f32 altitudes: half a millimetre below 8 km.
-        prop_assert!((f.height_ellipsoid_m.unwrap() - (msl + sep)).abs() < 1e-3);
+        // Against what the sentence says (3 decimals), within the `nmea` crate's f32
+        // altitudes: half an f32 step at 4-8 km is 0.24 mm, 4 um at 100 m.
+        let said = |v: f64| format!("{v:.3}").parse::<f64>().unwrap();
+        prop_assert!((f.height_ellipsoid_m.unwrap() - (said(msl) + said(sep))).abs() < 3e-4);
     }
 
     #[test]

@@ -74,6 +74,8 @@ fn main() -> anyhow::Result<()> {
                 "bridge",
                 node::load(c.config.as_deref(), c.prefix).map_err(one_line),
             );
+            // A reference is as time-critical as a frame: same scheduling as the estimator.
+            shm_config::sched::apply(&cfg.realtime, "bridge");
             let (counters, publisher) = bridge_node::service::run(&cfg, &prefix)?;
             eprintln!("{}", bridge_node::service::report(&counters, &publisher));
         }
