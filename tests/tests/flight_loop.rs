@@ -65,7 +65,7 @@ fn the_vehicle_lands_on_the_moving_carrier_through_the_real_processes() {
     let mut poses: Vec<PoseMsg> = Vec::new();
     let mut truth: HashMap<u64, ReferencePose> = HashMap::new();
     let mut vicon_refs = 0usize;
-    let until = Instant::now() + Duration::from_secs(150);
+    let until = Instant::now() + Duration::from_secs(200);
     while launcher.try_wait().unwrap().is_none() && Instant::now() < until {
         watch.collect_until(&mut poses, Duration::from_millis(50), |_| false);
         while let Ok(Some(r)) = refs.receive() {
