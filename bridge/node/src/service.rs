@@ -58,6 +58,32 @@ impl Mocap {
     }
 }
 
+/// What one read of a mocap socket gave.
+enum Datagram {
+    /// Nothing more to read now.
+    Drained,
+    /// From a peer off the allow-list: dropped and counted.
+    Refused,
+    /// This many bytes in the buffer, received at this time.
+    Bytes(usize, u64),
+}
+
+impl Mocap {
+    /// The next datagram, stamped on arrival and checked against the allow-list.
+    fn next(&self, buf: &mut [u8], counters: &mut Counters) -> Datagram {
+        let Ok((n, peer)) = self.socket.recv_from(buf) else {
+            return Datagram::Drained;
+        };
+        let now = monotonic_ns();
+        counters.datagrams += 1;
+        if !self.allow.permits(peer) {
+            counters.drops.record(DropReason::NotAllowed);
+            return Datagram::Refused;
+        }
+        Datagram::Bytes(n, now)
+    }
+}
+
 /// How GPS bytes arrive.
 enum GpsPort {
     Udp(UdpSocket, AllowList),
@@ -277,16 +303,11 @@ impl Bridge {
     fn read_vicon(&mut self) {
         loop {
             let Some(m) = self.vicon.as_mut() else { return };
-            let (n, peer) = match m.socket.recv_from(&mut self.buf) {
-                Ok(x) => x,
-                Err(_) => return,
+            let (n, now) = match m.next(&mut self.buf, &mut self.counters) {
+                Datagram::Drained => return,
+                Datagram::Refused => continue,
+                Datagram::Bytes(n, now) => (n, now),
             };
-            let now = monotonic_ns();
-            self.counters.datagrams += 1;
-            if !m.allow.permits(peer) {
-                self.counters.drops.record(DropReason::NotAllowed);
-                continue;
-            }
             if let Err(e) = vicon::decode_into(&self.buf[..n], &mut self.vicon_frame) {
                 self.counters.drops.record(e.reason());
                 continue;
@@ -308,16 +329,11 @@ impl Bridge {
             let Some((m, adapter)) = self.natnet.as_mut() else {
                 return;
             };
-            let (n, peer) = match m.socket.recv_from(&mut self.buf) {
-                Ok(x) => x,
-                Err(_) => return,
+            let (n, now) = match m.next(&mut self.buf, &mut self.counters) {
+                Datagram::Drained => return,
+                Datagram::Refused => continue,
+                Datagram::Bytes(n, now) => (n, now),
             };
-            let now = monotonic_ns();
-            self.counters.datagrams += 1;
-            if !m.allow.permits(peer) {
-                self.counters.drops.record(DropReason::NotAllowed);
-                continue;
-            }
             let frame = match adapter.ingest(&self.buf[..n]) {
                 Ok(NatNetUpdate::Frame(f)) => f,
                 Ok(_) => {
