@@ -11,6 +11,7 @@
 //! - [`bus`]: opening the services with identical QoS; dead-node and file cleanup.
 //! - [`ports`]: typed publisher + notifier ([`Outlet`]) and subscriber + listener ([`Inlet`]).
 //! - [`sched`]: real-time scheduling of the time-critical processes.
+//! - [`testing`]: a prefix and a scratch directory per test, for every member's tests.
 //! - [`node`]: a process's start: config and prefix, setup errors as exit code 2.
 
 pub mod bus;
@@ -21,6 +22,7 @@ pub mod names;
 pub mod node;
 pub mod ports;
 pub mod sched;
+pub mod testing;
 
 pub use bus::{Bus, BusError, LeftoverGuard};
 pub use clock::monotonic_ns;

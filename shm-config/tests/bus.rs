@@ -5,12 +5,7 @@ use shm_config::bus::{leftover_files, Bus};
 use shm_config::{FrameHeader, PixelFormat, PoseMsg, Prefix, ServiceLimits};
 
 fn unique_prefix(tag: &str) -> Prefix {
-    Prefix::new(&format!(
-        "t{}{tag}{}",
-        std::process::id(),
-        shm_config::monotonic_ns() % 100_000
-    ))
-    .unwrap()
+    shm_config::testing::unique_prefix("t", tag)
 }
 
 #[test]

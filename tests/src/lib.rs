@@ -85,29 +85,14 @@ pub fn binary(name: &str) -> PathBuf {
 
 /// A prefix no other test (or earlier run) uses.
 pub fn unique_prefix(tag: &str) -> Prefix {
-    let n = shm_config::monotonic_ns() % 1_000_000_000;
-    Prefix::new(&format!("st{}{tag}{n}", std::process::id())).expect("valid prefix")
+    shm_config::testing::unique_prefix("st", tag)
 }
 
-/// A scratch directory removed on drop.
-pub struct Scratch(pub PathBuf);
+pub use shm_config::testing::Scratch;
 
-impl Scratch {
-    pub fn new(tag: &str) -> Self {
-        let p = std::env::temp_dir().join(format!(
-            "gs-test-{tag}-{}-{}",
-            std::process::id(),
-            shm_config::monotonic_ns()
-        ));
-        std::fs::create_dir_all(&p).expect("scratch dir");
-        Self(p)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A scratch directory of this suite, removed on drop.
+pub fn scratch(tag: &str) -> Scratch {
+    Scratch::new("gs", tag)
 }
 
 /// A recording of the first `n` frames of `src` (frames + the matching truth rows)

@@ -119,7 +119,7 @@ fn assert_no_leftovers(prefix: &Prefix) {
 #[test]
 fn synth_source_poses_arrive_in_order_and_sub_millimetre_from_the_truth() {
     const N: usize = 12;
-    let scratch = Scratch::new("synth");
+    let scratch = scratch("synth");
     let prefix = unique_prefix("syn");
     // Removes the set's files even when an assertion fails (drops last).
     let _guard = LeftoverGuard(prefix.clone());
@@ -139,7 +139,7 @@ fn synth_source_poses_arrive_in_order_and_sub_millimetre_from_the_truth() {
 #[test]
 fn mcap_source_poses_arrive_in_order_near_the_recorded_truth() {
     const N: usize = 8;
-    let scratch = Scratch::new("mcap");
+    let scratch = scratch("mcap");
     let file = scratch.0.join("hover.mcap");
     let status = Command::new(binary("synth"))
         .args(["record", "hover", "--frames", &N.to_string(), "--mcap"])
@@ -164,7 +164,7 @@ fn mcap_source_poses_arrive_in_order_near_the_recorded_truth() {
 /// starts nothing.
 #[test]
 fn missing_camera_is_a_clear_error() {
-    let scratch = Scratch::new("v4l");
+    let scratch = scratch("v4l");
     let prefix = unique_prefix("v4l");
     // Removes the set's files even when an assertion fails (drops last).
     let _guard = LeftoverGuard(prefix.clone());

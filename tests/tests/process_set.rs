@@ -14,7 +14,7 @@ const FRAMES: usize = 12;
 /// the truth; nothing is dropped; nothing is left in shared memory.
 #[test]
 fn every_pose_arrives_in_order_and_equals_the_offline_path() {
-    let scratch = Scratch::new("offline");
+    let scratch = scratch("offline");
     let rec = scratch.0.join("rec");
     make_recording(&rec, FRAMES);
     let prefix = unique_prefix("off");
@@ -104,7 +104,7 @@ fn every_pose_arrives_in_order_and_equals_the_offline_path() {
 /// restarts it, poses flow again, and after SIGTERM nothing is left behind.
 #[test]
 fn killed_estimator_is_restarted_and_shutdown_is_clean() {
-    let scratch = Scratch::new("kill");
+    let scratch = scratch("kill");
     let rec = scratch.0.join("rec");
     make_recording(&rec, 8);
     let prefix = unique_prefix("kill");
@@ -139,7 +139,7 @@ fn killed_estimator_is_restarted_and_shutdown_is_clean() {
 /// process starts.
 #[test]
 fn bad_config_is_refused_naming_the_key() {
-    let scratch = Scratch::new("badcfg");
+    let scratch = scratch("badcfg");
     let path = scratch.0.join("bad.toml");
     std::fs::write(
         &path,

@@ -11,7 +11,7 @@ use system_tests::*;
 
 #[test]
 fn slow_subscriber_never_blocks_the_publisher() {
-    let scratch = Scratch::new("slow");
+    let scratch = scratch("slow");
     let rec = scratch.0.join("rec");
     make_recording(&rec, 6);
     let prefix = unique_prefix("slow");

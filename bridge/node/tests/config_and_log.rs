@@ -23,7 +23,7 @@ fn vicon_table(port: u16, allow: &str, camera_q: &str) -> String {
 fn a_bad_bridge_table_exits_2_with_one_line_naming_the_key() {
     let prefix = unique_prefix("cfg");
     let _guard = LeftoverGuard(prefix.clone());
-    let scratch = Scratch::new("cfg");
+    let scratch = scratch("cfg");
     let port = free_udp_port();
     let good_q = "[0.0, 1.0, 0.0, 0.0]";
     let cases = [
@@ -65,7 +65,7 @@ fn a_bad_bridge_table_exits_2_with_one_line_naming_the_key() {
 fn bridge_log_writes_truth_rows_the_estimator_reads() {
     let prefix = unique_prefix("log");
     let _guard = LeftoverGuard(prefix.clone());
-    let scratch = Scratch::new("log");
+    let scratch = scratch("log");
     let port = free_udp_port();
     let body = format!(
         "[bridge]\nenabled = true\nreport_period_s = 0\n{}",

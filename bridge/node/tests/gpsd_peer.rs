@@ -163,7 +163,7 @@ fn gpsd_fixes_are_positions_in_t() {
     }
     let prefix = unique_prefix("gps");
     let _guard = LeftoverGuard(prefix.clone());
-    let scratch = Scratch::new("gpsd");
+    let scratch = scratch("gpsd");
     let (text, fixes) = log();
     let expected = expected_in_t(&fixes);
     assert_eq!(expected.len(), FIXES);

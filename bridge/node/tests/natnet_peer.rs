@@ -97,7 +97,7 @@ fn frame_of(r: &ReferencePose) -> i32 {
 fn natnet_frames_become_camera_and_carrier_poses() {
     let prefix = unique_prefix("nat");
     let _guard = LeftoverGuard(prefix.clone());
-    let scratch = Scratch::new("natnet");
+    let scratch = scratch("natnet");
     let port = free_udp_port();
     let cfg = write_config(&scratch.0, &prefix, &config(port));
     let refs = RefWatch::new(&prefix);

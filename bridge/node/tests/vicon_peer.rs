@@ -139,7 +139,7 @@ for k in frames:
 fn vicon_datagrams_become_references_and_faults_are_counted() {
     let prefix = unique_prefix("vic");
     let _guard = LeftoverGuard(prefix.clone());
-    let scratch = Scratch::new("vicon");
+    let scratch = scratch("vicon");
     let port = free_udp_port();
     let cfg = write_config(&scratch.0, &prefix, &config(port, 300));
     let watch = RefWatch::new(&prefix);
