@@ -12,9 +12,8 @@ pub struct Collector {
     pub poses: Vec<PoseMsg>,
     /// Reference poses by time (truth is published at the frame's capture time).
     pub references: HashMap<u64, ReferencePose>,
-    /// Capture of the pose -> command, ms, of every command made from a new pose.
-    pub capture_to_command_ms: Vec<f64>,
-    /// (pose's frame sequence, command time) of those commands, to join with the poses.
+    /// (pose's frame sequence, command time) of every command made from a new pose,
+    /// to join with the poses (the summary's command latencies).
     pub first_commands: Vec<(u64, u64)>,
     /// The controller's mode changes: (command time, mode).
     pub modes: Vec<(u64, ControlMode)>,
@@ -39,7 +38,6 @@ impl Collector {
             commands: Inlet::new(bus, &bus.controls()?, None)?,
             poses: Vec::new(),
             references: HashMap::new(),
-            capture_to_command_ms: Vec::new(),
             first_commands: Vec::new(),
             modes: Vec::new(),
             last_pose_capture_ns: 0,
@@ -54,8 +52,7 @@ impl Collector {
         while let Ok(Some(r)) = self.refs_sub.receive() {
             self.references.insert(r.t_ns, *r);
         }
-        let (lat, firsts, modes, last) = (
-            &mut self.capture_to_command_ms,
+        let (firsts, modes, last) = (
             &mut self.first_commands,
             &mut self.modes,
             &mut self.last_pose_capture_ns,
@@ -65,7 +62,6 @@ impl Collector {
             // between poses reuse the pose and would only count its age.
             if c.pose_capture_ns != 0 && c.pose_capture_ns != *last {
                 *last = c.pose_capture_ns;
-                lat.push(c.capture_to_command_ns() as f64 * 1e-6);
                 firsts.push((c.pose_sequence, c.t_ns));
             }
             if let Some(m) = c.mode() {

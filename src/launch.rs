@@ -20,6 +20,8 @@ pub struct LaunchOptions {
     pub linger: Duration,
     /// Stop the set after this long, as on SIGTERM.
     pub stop_after: Option<Duration>,
+    /// Start `record` into this MCAP file (frames, poses, references, commands).
+    pub record: Option<PathBuf>,
 }
 
 /// What a run leaves for the summary.
@@ -139,6 +141,31 @@ pub fn describe_source(source: &SourceConfig) -> String {
     }
 }
 
+/// `record --out FILE` as one more service of the set (FILE made absolute: the
+/// recording lands where the user asked, whatever the child's directory). Its
+/// directory is created here: a recorder that cannot create its file would only be
+/// restarted until the supervisor gives up.
+fn record_spec(
+    out: Option<&Path>,
+    with_cfg: &dyn Fn(&[&str]) -> Vec<OsString>,
+) -> anyhow::Result<Option<Spec>> {
+    let Some(out) = out else { return Ok(None) };
+    let out = std::path::absolute(out)
+        .with_context(|| format!("cannot resolve --record {}", out.display()))?;
+    if let Some(dir) = out.parent() {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create {} for --record", dir.display()))?;
+    }
+    let mut args = with_cfg(&[]);
+    args.extend(["--out".into(), out.into_os_string()]);
+    Ok(Some(Spec {
+        name: "record".into(),
+        program: binaries::require("record")?,
+        args,
+        role: Role::Service,
+    }))
+}
+
 /// Runs the set until its source finishes, a process is given up on, or SIGINT/SIGTERM.
 pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> {
     let prefix = cfg.prefix();
@@ -178,9 +205,10 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
             source,
             binaries::require("estimator")?,
             loop_specs(cfg, &with_cfg)?,
+            record_spec(opts.record.as_deref(), &with_cfg)?,
         ))
     });
-    let (source, estimator, loop_procs) = match programs {
+    let (source, estimator, loop_procs, recorder) = match programs {
         Ok(p) => p,
         Err(e) => {
             let _ = std::fs::remove_file(&cfg_path);
@@ -206,6 +234,10 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
             })?,
             None => eprintln!("groundstation: `perf` not built; running without the monitor"),
         }
+    }
+    // Before the source, so the recording starts with the first frame.
+    if let Some(spec) = recorder {
+        sup.start(spec)?;
     }
     let (vehicle, others): (Vec<Spec>, Vec<Spec>) =
         loop_procs.into_iter().partition(|s| s.name == "vehicle");
@@ -289,11 +321,13 @@ pub fn run_and_report(
     cfg: &SystemConfig,
     summary: bool,
     stop_after: Option<Duration>,
+    record: Option<PathBuf>,
 ) -> anyhow::Result<()> {
     let opts = LaunchOptions {
         monitor: false,
         linger: Duration::from_millis(500),
         stop_after,
+        record,
     };
     let outcome = run(cfg, &opts)?;
     if summary {
@@ -302,12 +336,7 @@ pub fn run_and_report(
         if !c.modes.is_empty() {
             println!(
                 "{}",
-                crate::summary::control(
-                    &c.poses,
-                    &c.capture_to_command_ms,
-                    &c.first_commands,
-                    &c.modes
-                )
+                crate::summary::control(&c.poses, &c.first_commands, &c.modes)
             );
         }
     }

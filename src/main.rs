@@ -28,6 +28,7 @@ use shm_config::{Prefix, SystemConfig};
         Examples:\n  \
         groundstation demo                                  # land on the moving carrier (simulated)\n  \
         groundstation demo --flight static --faults --latency-ms 100\n  \
+        groundstation demo --record run.mcap                # and the frames, poses, commands for Foxglove\n  \
         groundstation demo --scenario descent               # the estimator alone, built-in descent\n  \
         groundstation demo --scenario capture/scenarios/hover.toml --count 100\n  \
         groundstation demo --frames ../shared/samples/flight\n  \
@@ -102,6 +103,9 @@ enum Cmd {
         /// Run without the latency monitor.
         #[arg(long)]
         no_monitor: bool,
+        /// Also record the set into this MCAP file (frames, poses, references, commands).
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
     },
     /// Remove the shared-memory leftovers of a process set that was killed.
     Clean {
@@ -139,7 +143,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 Some(s) => anyhow::bail!("--for must be > 0 seconds, got {s}"),
                 None => None,
             };
-            launch::run_and_report(&cfg, summary, stop_after)
+            launch::run_and_report(&cfg, summary, stop_after, None)
         }
         Cmd::Demo {
             flight,
@@ -153,6 +157,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             method,
             prefix,
             no_monitor,
+            record,
         } => {
             let camera_only = frames.is_some() || scenario.is_some();
             let mut cfg = if camera_only {
@@ -178,18 +183,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             cfg.monitor.enabled &= !no_monitor;
             // Re-validate what the flags changed.
             let cfg = SystemConfig::from_toml_str(&cfg.to_toml_string(), "demo config")?;
-            if camera_only {
-                eprintln!(
-                    "groundstation: demo on the {}",
-                    launch::describe_source(&cfg.source)
-                );
+            let what = if camera_only {
+                format!("on the {}", launch::describe_source(&cfg.source))
             } else {
-                eprintln!(
-                    "groundstation: demo flight: {} (simulated x500, synthetic camera, moire estimator, Vicon bridge, controller)",
-                    flight.name()
-                );
-            }
-            launch::run_and_report(&cfg, true, None)
+                let parts = "simulated x500, synthetic camera, moire estimator, Vicon bridge";
+                format!("flight: {} ({parts}, controller)", flight.name())
+            };
+            eprintln!("groundstation: demo {what}");
+            launch::run_and_report(&cfg, true, None, record)
         }
         Cmd::Clean { prefix } => launch::clean_killed(&prefix),
     }

@@ -29,10 +29,10 @@ pub fn spread(mut v: Vec<f64>) -> Option<Spread> {
 fn line(name: &str, s: Option<Spread>, unit: &str) -> String {
     match s {
         Some(s) => format!(
-            "  {name:<24} n={:<5} p50={:>9.3} p99={:>9.3} max={:>9.3} {unit}",
+            "  {name:<25} n={:<5} p50={:>9.3} p99={:>9.3} max={:>9.3} {unit}",
             s.n, s.p50, s.p99, s.max
         ),
-        None => format!("  {name:<24} (no data)"),
+        None => format!("  {name:<25} (no data)"),
     }
 }
 
@@ -45,34 +45,44 @@ fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
 /// The two stamps bounding a stage of a pose message.
 type StagePair = fn(&PoseMsg) -> (u64, u64);
 
-/// The controller's part: capture -> command latency, the ground station's own share
-/// of it (frame sent -> command: the camera's exposure-to-delivery time, or the
-/// synthetic camera's render time, left out), and the modes it went through.
+/// The controller's part: the two latencies that end at a command, and the modes.
+///
+/// - capture -> command, the ground station's share: from the frame's arrival on the
+///   frame service (`frame_publish_ns`) to the first command made from its pose;
+///   the camera's own latency (exposure -> frame delivered) is left out, it is the
+///   camera's and printed as its own stage;
+/// - exposure -> command: from the frame's `capture_ns` (its exposure, what the
+///   control law's latency compensation uses) to that command, camera included.
 pub fn control(
     poses: &[PoseMsg],
-    capture_to_command_ms: &[f64],
     first_commands: &[(u64, u64)],
     modes: &[(u64, shm_config::ControlMode)],
 ) -> String {
+    // Both from the join of each first command with its pose, so that frames without
+    // an exposure (see `exposed`) are left out of both alike.
+    let by_sequence: HashMap<u64, &PoseMsg> = poses.iter().map(|p| (p.frame_sequence, p)).collect();
+    let since = |stamp: fn(&PoseMsg) -> u64| -> Vec<f64> {
+        first_commands
+            .iter()
+            .filter_map(|(seq, t)| {
+                let p = by_sequence.get(seq).filter(|p| exposed(p))?;
+                let from = stamp(p);
+                (from > 0 && *t >= from).then(|| (t - from) as f64 * 1e-6)
+            })
+            .collect()
+    };
     let mut out = String::from("controller:\n");
     out += &line(
         "capture -> command",
-        spread(capture_to_command_ms.to_vec()),
-        "ms",
+        spread(since(|p| p.frame_publish_ns)),
+        "ms  (ground station: frame on the frame service -> command)",
     );
-    let sent: HashMap<u64, u64> = poses
-        .iter()
-        .map(|p| (p.frame_sequence, p.frame_publish_ns))
-        .collect();
-    let own: Vec<f64> = first_commands
-        .iter()
-        .filter_map(|(seq, t)| {
-            let sent = *sent.get(seq)?;
-            (sent > 0 && *t >= sent).then(|| (t - sent) as f64 * 1e-6)
-        })
-        .collect();
     out += "\n";
-    out += &line("frame sent -> command", spread(own), "ms");
+    out += &line(
+        "exposure -> command",
+        spread(since(|p| p.capture_ns)),
+        "ms  (camera + ground station: the pose's age the law compensates)",
+    );
     out += "\n  modes: ";
     let t0 = modes.first().map_or(0, |m| m.0);
     let steps: Vec<String> = modes
@@ -87,6 +97,12 @@ pub fn control(
         .collect();
     out += &steps.join(" -> ");
     out
+}
+
+/// A frame with pixels: one without (corrupt, or no pose to render) was stamped when
+/// sent, had no exposure, and says nothing about the camera.
+fn exposed(p: &PoseMsg) -> bool {
+    p.is_valid() || p.reason != estimator::Reason::BadFrame.code()
 }
 
 /// The summary text.
@@ -136,21 +152,32 @@ pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
     out += &line("position error", spread(pos_mm), "mm");
     out += "\n";
     out += &line("attitude error", spread(att_deg), "deg");
-    out += "\nlatency (monotonic clock):\n";
-    let ms = |f: StagePair| {
+    out += "\n";
+    out += &latency(poses);
+    out
+}
+
+/// The latency section: the camera's own latency, then the ground station's stages.
+fn latency(poses: &[PoseMsg]) -> String {
+    let ms = |f: StagePair, of: &dyn Fn(&PoseMsg) -> bool| {
         spread(
             poses
                 .iter()
+                .filter(|p| of(p))
                 .map(f)
                 .filter(|(a, b)| *a > 0 && b >= a)
                 .map(|(a, b)| (b - a) as f64 * 1e-6)
                 .collect(),
         )
     };
-    let stages: [(&str, StagePair); 6] = [
-        ("capture -> frame sent", |p| {
-            (p.capture_ns, p.frame_publish_ns)
-        }),
+    let mut out = String::from("latency (monotonic clock):\n");
+    out += &line(
+        "camera: exposure -> sent",
+        ms(|p| (p.capture_ns, p.frame_publish_ns), &exposed),
+        "ms  (the camera's own: render, or readout and transfer)",
+    );
+    out += "\n";
+    let stages: [(&str, StagePair); 5] = [
         ("frame sent -> received", |p| {
             (p.frame_publish_ns, p.receive_ns)
         }),
@@ -161,12 +188,20 @@ pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
         ("estimate -> pose sent", |p| {
             (p.estimate_end_ns, p.publish_ns)
         }),
-        ("capture -> pose sent", |p| (p.capture_ns, p.publish_ns)),
+        ("frame sent -> pose sent", |p| {
+            (p.frame_publish_ns, p.publish_ns)
+        }),
     ];
     for (name, f) in stages {
-        out += &line(name, ms(f), "ms");
+        out += &line(name, ms(f, &|_| true), "ms");
         out += "\n";
     }
+    out += &line(
+        "exposure -> pose sent",
+        ms(|p| (p.capture_ns, p.publish_ns), &exposed),
+        "ms",
+    );
+    out += "\n";
     out
 }
 
@@ -199,5 +234,84 @@ mod tests {
         let text = render(&[p], &HashMap::from([(10, r)]));
         // 3 cm and 4 cm off: 50 mm.
         assert!(text.contains("p50=   50.000"), "{text}");
+    }
+
+    fn stamped(seq: u64, capture: u64, sent: u64, reason: u16) -> PoseMsg {
+        PoseMsg {
+            frame_sequence: seq,
+            capture_ns: capture,
+            frame_publish_ns: sent,
+            receive_ns: sent + 100_000,
+            estimate_start_ns: sent + 100_000,
+            estimate_end_ns: sent + 1_100_000,
+            publish_ns: sent + 1_200_000,
+            valid: u8::from(reason == 0),
+            reason,
+            ..Default::default()
+        }
+    }
+
+    fn row<'a>(text: &'a str, name: &str) -> &'a str {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(name))
+            .unwrap_or_else(|| panic!("no `{name}` in\n{text}"))
+    }
+
+    #[test]
+    fn the_camera_latency_is_its_own_stage_and_leaves_out_frames_without_pixels() {
+        let ms = 1_000_000;
+        // Two frames exposed 25 ms before they were sent; one corrupt frame stamped
+        // when sent (no exposure): the camera's latency is 25 ms, not 0.
+        let bad = estimator::Reason::BadFrame.code();
+        let poses = [
+            stamped(0, 100 * ms, 125 * ms, 0),
+            stamped(1, 150 * ms, 175 * ms, estimator::Reason::WeakFringes.code()),
+            stamped(2, 200 * ms, 200 * ms, bad),
+        ];
+        let text = render(&poses, &HashMap::new());
+        let camera = row(&text, "camera: exposure -> sent");
+        assert!(
+            camera.contains("n=2 ") && camera.contains("p50=   25.000"),
+            "{camera}"
+        );
+        let own = row(&text, "frame sent -> pose sent");
+        assert!(
+            own.contains("n=3 ") && own.contains("max=    1.200"),
+            "{own}"
+        );
+        let total = row(&text, "exposure -> pose sent");
+        assert!(
+            total.contains("n=2 ") && total.contains("max=   26.200"),
+            "{total}"
+        );
+    }
+
+    #[test]
+    fn capture_to_command_starts_at_the_frame_sent_exposure_to_command_at_the_exposure() {
+        let ms = 1_000_000;
+        let bad = estimator::Reason::BadFrame.code();
+        let poses = [
+            stamped(4, 100 * ms, 125 * ms, 0),
+            stamped(5, 150 * ms, 175 * ms, 0),
+            stamped(6, 200 * ms, 200 * ms, bad),
+        ];
+        // Commands 2 ms and 3 ms after their frames were sent; one of a frame without
+        // pixels (no exposure), one of an unknown pose: both left out.
+        let firsts = [(4, 127 * ms), (5, 178 * ms), (6, 201 * ms), (9, 300 * ms)];
+        let modes = [(0, shm_config::ControlMode::Hover)];
+        let text = control(&poses, &firsts, &modes);
+        let own = row(&text, "capture -> command");
+        assert!(
+            own.contains("n=2 ") && own.contains("p50=    2.000"),
+            "{own}"
+        );
+        assert!(own.contains("max=    3.000"), "{own}");
+        let all = row(&text, "exposure -> command");
+        assert!(
+            all.contains("n=2 ") && all.contains("p50=   27.000"),
+            "{all}"
+        );
+        assert!(all.contains("max=   28.000"), "{all}");
+        assert!(text.contains("modes: hover at 0.0 s"));
     }
 }

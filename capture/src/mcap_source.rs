@@ -1,7 +1,10 @@
 //! Reading camera frames and poses back out of an MCAP file (for replay).
 //!
-//! The file is streamed with mcap's sans-io `LinearReader`: memory stays at one chunk
-//! however long the recording, and chunks are decompressed as they come (lz4, zstd).
+//! The file is streamed with mcap's sans-io `LinearReader` ([`records`]): memory
+//! stays at one chunk however long the recording, every length is bounded by the
+//! file and a limit before it is allocated, and each chunk is decompressed (lz4,
+//! zstd) and its CRC checked before its messages are read; a damaged chunk is
+//! skipped, reported, and the reading goes on.
 //! Every channel whose schema is `foxglove.RawImage` is an image channel, protobuf (as
 //! `record` writes) or JSON with base64 data (as other tools write); every channel
 //! whose schema is `foxglove.PoseInFrame` in JSON is a pose channel (`record` writes
@@ -18,13 +21,15 @@ use crate::foxglove::{
 };
 use base64::Engine as _;
 use mcap::records::Record;
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
 use prost::Message as _;
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+mod records;
+pub use records::{RecordError, Records, MAX_RECORD_BYTES};
 
 /// One frame of a recording, converted.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -118,6 +123,12 @@ pub enum McapSourceError {
         path: PathBuf,
         source: mcap::McapError,
     },
+    /// A length beyond the end of the file or over the limit: the rest is lost.
+    #[error("{path} is damaged: {source}")]
+    Damaged { path: PathBuf, source: RecordError },
+    /// One damaged chunk (bad CRC, undecodable), skipped; the reading goes on.
+    #[error("{path}: {source}")]
+    BadChunk { path: PathBuf, source: RecordError },
     #[error("{path}: image message {sequence} on {topic}: {why}")]
     BadImage {
         path: PathBuf,
@@ -139,6 +150,21 @@ impl McapSourceError {
     pub fn is_message(&self) -> bool {
         matches!(self, Self::BadImage { .. } | Self::BadPose { .. })
     }
+
+    /// A bad message or a skipped chunk: the reading goes on after it.
+    pub fn goes_on(&self) -> bool {
+        self.is_message() || matches!(self, Self::BadChunk { .. })
+    }
+
+    fn of_records(path: &Path, e: RecordError) -> Self {
+        let path = path.to_path_buf();
+        match e {
+            RecordError::Io(source) => Self::Io { path, source },
+            RecordError::Mcap(source) => Self::Mcap { path, source },
+            source @ RecordError::BadChunk { .. } => Self::BadChunk { path, source },
+            source @ RecordError::BeyondEnd { .. } => Self::Damaged { path, source },
+        }
+    }
 }
 
 /// What a channel carries and how it is encoded.
@@ -154,6 +180,13 @@ enum ChannelKind {
 /// the iteration goes on; a damaged file structure ends the iteration after its
 /// `Err` item. Messages of other channels are passed over.
 pub fn read_mcap(path: &Path) -> Result<McapMessages, McapSourceError> {
+    read_mcap_limited(path, MAX_RECORD_BYTES)
+}
+
+/// [`read_mcap`], no record (or chunk, or chunk decompressed) over `limit` bytes:
+/// a length over it, or over what is left of the file, ends the reading as damaged
+/// before anything is allocated for it.
+pub fn read_mcap_limited(path: &Path, limit: usize) -> Result<McapMessages, McapSourceError> {
     let open = || {
         File::open(path).map_err(|source| McapSourceError::Open {
             path: path.to_path_buf(),
@@ -169,13 +202,19 @@ pub fn read_mcap(path: &Path) -> Result<McapMessages, McapSourceError> {
         });
     }
     // Start again from the beginning: the reader checks the magic itself.
+    let file = open()?;
+    let len = file
+        .metadata()
+        .map_err(|source| McapSourceError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?
+        .len();
     Ok(McapMessages {
         path: path.to_path_buf(),
-        file: open()?,
-        reader: LinearReader::new(),
+        records: Records::new(file, len, limit),
         schemas: HashMap::new(),
         channels: HashMap::new(),
-        done: false,
     })
 }
 
@@ -190,108 +229,97 @@ pub fn read_mcap_frames(path: &Path) -> Result<McapFrames, McapSourceError> {
 /// Iterator over the image and pose messages of one recording.
 pub struct McapMessages {
     path: PathBuf,
-    file: File,
-    reader: LinearReader,
+    records: Records,
     /// schema id -> (name, encoding)
     schemas: HashMap<u16, (String, String)>,
     /// channel id -> (topic, kind) for image and pose channels only
     channels: HashMap<u16, (Arc<str>, ChannelKind)>,
-    done: bool,
-}
-
-impl McapMessages {
-    fn fail(&mut self, e: McapSourceError) -> Option<Result<McapItem, McapSourceError>> {
-        self.done = true;
-        Some(Err(e))
-    }
 }
 
 impl Iterator for McapMessages {
     type Item = Result<McapItem, McapSourceError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        while !self.done {
-            let event = match self.reader.next_event()? {
-                Ok(e) => e,
-                Err(source) => {
-                    let path = self.path.clone();
-                    return self.fail(McapSourceError::Mcap { path, source });
-                }
-            };
-            let (opcode, data) = match event {
-                LinearReadEvent::ReadRequest(need) => {
-                    match self.file.read(self.reader.insert(need)) {
-                        Ok(n) => self.reader.notify_read(n),
-                        Err(source) => {
-                            let path = self.path.clone();
-                            return self.fail(McapSourceError::Io { path, source });
-                        }
-                    }
-                    continue;
-                }
-                LinearReadEvent::Record { opcode, data } => (opcode, data),
-            };
+        let (path, schemas, channels) = (&self.path, &mut self.schemas, &mut self.channels);
+        let item = self.records.next_with(|opcode, data| {
             let record = match mcap::parse_record(opcode, data) {
                 Ok(r) => r,
                 Err(source) => {
-                    let path = self.path.clone();
-                    return self.fail(McapSourceError::Mcap { path, source });
+                    let path = path.clone();
+                    return Some(Err(McapSourceError::Mcap { path, source }));
                 }
             };
             match record {
                 Record::Schema { header, .. } => {
-                    self.schemas
-                        .insert(header.id, (header.name, header.encoding));
+                    schemas.insert(header.id, (header.name, header.encoding));
+                    None
                 }
                 Record::Channel(c) => {
-                    let schema = self.schemas.get(&c.schema_id);
-                    let kind = match (schema, c.message_encoding.as_str()) {
-                        (Some((name, enc)), "protobuf")
-                            if name == RAW_IMAGE && enc == "protobuf" =>
-                        {
-                            Some(ChannelKind::ProtobufImage)
-                        }
-                        (Some((name, _)), "json") if name == RAW_IMAGE => {
-                            Some(ChannelKind::JsonImage)
-                        }
-                        (Some((name, _)), "json") if name == POSE_IN_FRAME => {
-                            Some(ChannelKind::JsonPose)
-                        }
-                        _ => None,
-                    };
-                    if let Some(kind) = kind {
-                        self.channels.insert(c.id, (c.topic.into(), kind));
+                    if let Some(kind) = channel_kind(schemas.get(&c.schema_id), &c.message_encoding)
+                    {
+                        channels.insert(c.id, (c.topic.into(), kind));
                     }
+                    None
                 }
                 Record::Message { header, data } => {
-                    let Some((topic, kind)) = self.channels.get(&header.channel_id) else {
-                        continue;
-                    };
-                    let (path, topic_s, seq) =
-                        (self.path.clone(), topic.to_string(), header.sequence);
-                    return Some(match kind {
-                        ChannelKind::JsonPose => decode_pose(&data, topic.clone(), header.log_time)
-                            .map(McapItem::Pose)
-                            .map_err(|why| McapSourceError::BadPose {
-                                path,
-                                topic: topic_s,
-                                sequence: seq,
-                                why,
-                            }),
-                        image => decode_image(&data, *image, header.log_time)
-                            .map(McapItem::Image)
-                            .map_err(|why| McapSourceError::BadImage {
-                                path,
-                                topic: topic_s,
-                                sequence: seq,
-                                why,
-                            }),
-                    });
+                    let (topic, kind) = channels.get(&header.channel_id)?;
+                    Some(message(path, topic, *kind, &header, &data))
                 }
-                _ => {}
+                _ => None,
             }
+        })?;
+        Some(match item {
+            Ok(Ok(item)) => Ok(item),
+            Ok(Err(e)) if e.goes_on() => Err(e),
+            Ok(Err(e)) => {
+                // A record that does not parse: the structure is broken from here.
+                self.records.stop();
+                Err(e)
+            }
+            Err(e) => Err(McapSourceError::of_records(&self.path, e)),
+        })
+    }
+}
+
+/// What a channel of schema `schema` (name, encoding) in `encoding` carries, if
+/// replay reads it.
+fn channel_kind(schema: Option<&(String, String)>, encoding: &str) -> Option<ChannelKind> {
+    match (schema, encoding) {
+        (Some((name, enc)), "protobuf") if name == RAW_IMAGE && enc == "protobuf" => {
+            Some(ChannelKind::ProtobufImage)
         }
-        None
+        (Some((name, _)), "json") if name == RAW_IMAGE => Some(ChannelKind::JsonImage),
+        (Some((name, _)), "json") if name == POSE_IN_FRAME => Some(ChannelKind::JsonPose),
+        _ => None,
+    }
+}
+
+/// One message of an image or pose channel, decoded.
+fn message(
+    path: &Path,
+    topic: &Arc<str>,
+    kind: ChannelKind,
+    header: &mcap::records::MessageHeader,
+    data: &[u8],
+) -> Result<McapItem, McapSourceError> {
+    let (path, topic_s, sequence) = (path.to_path_buf(), topic.to_string(), header.sequence);
+    match kind {
+        ChannelKind::JsonPose => decode_pose(data, topic.clone(), header.log_time)
+            .map(McapItem::Pose)
+            .map_err(|why| McapSourceError::BadPose {
+                path,
+                topic: topic_s,
+                sequence,
+                why,
+            }),
+        image => decode_image(data, image, header.log_time)
+            .map(McapItem::Image)
+            .map_err(|why| McapSourceError::BadImage {
+                path,
+                topic: topic_s,
+                sequence,
+                why,
+            }),
     }
 }
 

@@ -1,12 +1,14 @@
-//! `record`: frames, poses and references off the services into an MCAP file that
-//! Foxglove opens.
+//! `record`: frames, poses, references and the controller's commands off the services
+//! into an MCAP file that Foxglove opens.
 //!
 //! Topics: `/camera/image` (foxglove.RawImage, protobuf), `/pose` (foxglove.PoseInFrame,
 //! JSON, valid poses only: the camera in the target frame), `/reference` (same schema),
 //! `/pose/stats` (every pose message's validity, reason and stage stamps, JSON, for
-//! Foxglove's plot panel). Message `log_time` is when the recorder took the sample,
-//! `publish_time` when it was sent, and the message's own timestamp the frame's
-//! capture time: all CLOCK_MONOTONIC ns (the file's metadata "clock" records the
+//! Foxglove's plot panel), `/command` (every `ControlCommand`: mode, attitude, thrust,
+//! setpoints, valid flag, stamps, JSON; empty when no controller runs). Message
+//! `log_time` is when the recorder took the sample, `publish_time` when it was sent,
+//! and the message's own timestamp the frame's capture time (a command's: when it was
+//! computed): all CLOCK_MONOTONIC ns (the file's metadata "clock" records the
 //! offset to wall time). The recorder subscribes like any other subscriber: when it
 //! falls behind (disk too slow) its queue overwrites the oldest frames and the gap is
 //! counted, the pipeline never waits for it.
@@ -15,8 +17,9 @@ use crate::foxglove::{
     encode_raw_image, raw_image_descriptor_set, timestamp, PoseInFrame, RawImage, POSE_IN_FRAME,
     POSE_IN_FRAME_SCHEMA, RAW_IMAGE,
 };
+use crate::record_command::{CommandJson, COMMAND_SCHEMA, COMMAND_SCHEMA_NAME};
 use mcap::records::{MessageHeader, Metadata};
-use shm_config::messages::{FrameHeader, PixelFormat, PoseMsg, ReferencePose};
+use shm_config::messages::{ControlCommand, FrameHeader, PixelFormat, PoseMsg, ReferencePose};
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
@@ -47,7 +50,8 @@ pub enum RecordError {
     },
 }
 
-fn mcap_err(what: &'static str) -> impl FnOnce(mcap::McapError) -> RecordError {
+/// The error of an MCAP write, with what was being written (for `map_err`).
+pub fn mcap_err(what: &'static str) -> impl FnOnce(mcap::McapError) -> RecordError {
     move |source| RecordError::Mcap { what, source }
 }
 
@@ -60,6 +64,7 @@ pub struct RecordStats {
     pub poses: u64,
     pub valid_poses: u64,
     pub references: u64,
+    pub commands: u64,
 }
 
 /// Writes the recording's channels into an MCAP file.
@@ -69,6 +74,7 @@ pub struct Recorder<W: Write + Seek> {
     pose: u16,
     stats_channel: u16,
     reference: u16,
+    command: u16,
     sequence: u32,
     buf: Vec<u8>,
     pub stats: RecordStats,
@@ -107,6 +113,9 @@ impl<W: Write + Seek> Recorder<W> {
                 POSE_STATS_SCHEMA.as_bytes(),
             )
             .map_err(mcap_err("adding the pose-stats schema"))?;
+        let command_schema = writer
+            .add_schema(COMMAND_SCHEMA_NAME, "jsonschema", COMMAND_SCHEMA.as_bytes())
+            .map_err(mcap_err("adding the command schema"))?;
         let mut channel = |schema, topic, enc| {
             writer
                 .add_channel(schema, topic, enc, &no_meta)
@@ -116,6 +125,7 @@ impl<W: Write + Seek> Recorder<W> {
         let pose = channel(pose_schema, "/pose", "json")?;
         let reference = channel(pose_schema, "/reference", "json")?;
         let stats_channel = channel(stats_schema, "/pose/stats", "json")?;
+        let command = channel(command_schema, "/command", "json")?;
         let clock = BTreeMap::from([
             ("stamps".to_string(), "CLOCK_MONOTONIC ns".to_string()),
             (
@@ -135,6 +145,7 @@ impl<W: Write + Seek> Recorder<W> {
             pose,
             stats_channel,
             reference,
+            command,
             sequence: 0,
             buf: Vec::new(),
             stats: RecordStats::default(),
@@ -214,6 +225,14 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
+    /// Writes a command of the controller.
+    pub fn write_command(&mut self, c: &ControlCommand, log_ns: u64) -> Result<(), RecordError> {
+        to_json("command", &CommandJson::of(c), &mut self.buf)?;
+        self.write(self.command, log_ns, c.publish_ns)?;
+        self.stats.commands += 1;
+        Ok(())
+    }
+
     /// Writes the summary and index; hands back the counts and the output.
     pub fn finish(mut self) -> Result<(RecordStats, W), RecordError> {
         self.writer
@@ -224,7 +243,7 @@ impl<W: Write + Seek> Recorder<W> {
 }
 
 /// `v` as JSON into `buf` (cleared).
-fn to_json<T: serde::Serialize>(
+pub fn to_json<T: serde::Serialize>(
     what: &'static str,
     v: &T,
     buf: &mut Vec<u8>,
@@ -300,6 +319,7 @@ pub fn record_live(
     let frames = bus.frames()?;
     let poses = bus.poses()?;
     let refs = bus.references()?;
+    let controls = bus.controls()?;
     let frame_sub = bus.frame_subscriber(&frames)?;
     let pose_sub = poses
         .subscriber_builder()
@@ -309,10 +329,15 @@ pub fn record_live(
         .subscriber_builder()
         .create()
         .map_err(|e| anyhow!("subscribing to references: {e:?}"))?;
+    let command_sub = controls
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("subscribing to commands: {e:?}"))?;
     let listeners = [
         bus.listener(&bus.event(&names.frames_event)?)?,
         bus.listener(&bus.event(&names.poses_event)?)?,
         bus.listener(&bus.event(&names.reference_event)?)?,
+        bus.listener(&bus.event(&names.control_event)?)?,
     ];
     let waitset = WaitSetBuilder::new()
         .create::<shm_config::bus::Ipc>()
@@ -353,7 +378,7 @@ pub fn record_live(
         g
     };
 
-    let result = waitset.wait_and_process(|id| {
+    let result = shm_config::wake::wait_and_process(&waitset, |id| {
         for l in &listeners {
             let _ = l.try_wait(|_| {});
         }
@@ -371,6 +396,9 @@ pub fn record_live(
             }
             while let Ok(Some(s)) = ref_sub.receive() {
                 rec.write_reference(s.payload(), monotonic_ns())?;
+            }
+            while let Ok(Some(s)) = command_sub.receive() {
+                rec.write_command(s.payload(), monotonic_ns())?;
             }
             Ok(())
         };

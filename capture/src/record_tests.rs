@@ -1,9 +1,12 @@
 //! Recording round trips: what `Recorder` writes, `read_mcap_frames` and an independent
-//! MCAP reader (mcap's MessageStream) read back.
+//! MCAP reader (mcap's MessageStream) read back; `record_live` on a bus of its own with
+//! and without a controller publishing commands.
 
 use super::*;
 use crate::foxglove::PoseInFrame;
 use crate::mcap_source::{read_mcap_frames, to_packed_rgb, McapSourceError};
+use crate::record_command::{CommandJson, COMMAND_SCHEMA_NAME};
+use shm_config::messages::CMD_STATE_VALID;
 use shm_config::messages::FRAME_FLAG_CORRUPT;
 use std::io::Cursor;
 
@@ -44,6 +47,23 @@ fn pose(seq: u64, valid: bool) -> PoseMsg {
     }
 }
 
+fn command(seq: u64) -> ControlCommand {
+    ControlCommand {
+        sequence: seq,
+        t_ns: 1_054_000_000 + seq * 20_000_000,
+        pose_sequence: 1,
+        pose_capture_ns: 1_050_000_000 + seq * 20_000_000,
+        publish_ns: 1_054_100_000 + seq * 20_000_000,
+        position_setpoint: [0.1575, 0.0597, 0.5 + 0.01 * seq as f64],
+        velocity_setpoint: [0.0, 0.3, -0.05],
+        attitude_wxyz: [0.9, 0.1, 0.0, 0.0],
+        yaw_setpoint: 0.02,
+        thrust: 19.5,
+        mode: shm_config::ControlMode::Descend as u32,
+        flags: CMD_STATE_VALID,
+    }
+}
+
 fn record(compression: Compression) -> (tempfile::TempDir, std::path::PathBuf, Vec<Vec<u8>>) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.mcap");
@@ -69,6 +89,7 @@ fn record(compression: Compression) -> (tempfile::TempDir, std::path::PathBuf, V
         ..Default::default()
     };
     rec.write_reference(&r, 7).unwrap();
+    rec.write_command(&command(1), 8).unwrap();
     let (stats, out) = rec.finish().unwrap();
     assert_eq!(
         stats,
@@ -77,7 +98,8 @@ fn record(compression: Compression) -> (tempfile::TempDir, std::path::PathBuf, V
             frames_skipped: 2,
             poses: 2,
             valid_poses: 1,
-            references: 1
+            references: 1,
+            commands: 1,
         }
     );
     std::fs::write(&path, out.into_inner()).unwrap();
@@ -124,6 +146,14 @@ fn an_independent_reader_sees_foxglove_schemas_and_poses() {
                 );
                 assert_eq!(m.channel.message_encoding, "json");
             }
+            "/command" => {
+                assert_eq!(
+                    (schema.name.as_str(), schema.encoding.as_str()),
+                    (COMMAND_SCHEMA_NAME, "jsonschema")
+                );
+                let _: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+                assert_eq!((m.log_time, m.publish_time), (8, command(1).publish_ns));
+            }
             _ => {}
         }
         topics
@@ -150,6 +180,15 @@ fn an_independent_reader_sees_foxglove_schemas_and_poses() {
     let stats: serde_json::Value = serde_json::from_slice(&topics["/pose/stats"][1]).unwrap();
     assert_eq!(stats["valid"], false);
     assert!((stats["capture_to_pose_ms"].as_f64().unwrap() - 2.0).abs() < 1e-9);
+    assert_eq!(topics["/command"].len(), 1);
+    let c: CommandJson = serde_json::from_slice(&topics["/command"][0]).unwrap();
+    assert_eq!(c, CommandJson::of(&command(1)));
+    assert_eq!(c.mode, "descend");
+    assert!(c.valid);
+    assert_eq!(c.pose_capture_ns, 1_070_000_000);
+    assert!((c.capture_to_command_ms - 4.0).abs() < 1e-9);
+    assert_eq!((c.attitude.w, c.attitude.x), (0.9, 0.1));
+    assert_eq!(c.thrust_n, 19.5);
 }
 
 #[test]
@@ -221,4 +260,72 @@ fn json_images_of_other_tools_and_other_encodings_are_read() {
     assert!(to_packed_rgb(&[0; 6], 2, 1, 6, "rgba8").is_err());
     assert!(to_packed_rgb(&[0; 5], 2, 1, 6, "rgb8").is_err());
     assert!(to_packed_rgb(&[0; 6], 2, 1, 2, "rgb8").is_err());
+}
+
+/// `record_live` on a bus of its own for 1.5 s; when `sent` is not empty, a
+/// controller's outlet sends it once the recorder has subscribed, and stays up until
+/// the recording ends (a dropped publisher takes its undelivered samples with it).
+/// The file's /command messages.
+fn record_live_commands(tag: &str, sent: &[ControlCommand]) -> Vec<CommandJson> {
+    use iceoryx2::service::port_factory::PortFactory as _;
+    let prefix = shm_config::testing::unique_prefix("rec", tag);
+    let _guard = shm_config::LeftoverGuard(prefix.clone());
+    let scratch = shm_config::testing::Scratch::new("record", tag);
+    let path = scratch.0.join("live.mcap");
+    let limits = shm_config::config::ServiceLimits::default();
+    let bus = shm_config::Bus::new(&prefix, &limits, "test-controller").unwrap();
+    let controls = bus.controls().unwrap();
+    let recorder = {
+        let (prefix, path, limits) = (prefix.clone(), path.clone(), limits.clone());
+        std::thread::spawn(move || {
+            let bus = shm_config::Bus::new(&prefix, &limits, "test-record").unwrap();
+            let for_ = Some(std::time::Duration::from_millis(1500));
+            record_live(&bus, &path, Compression::None, for_)
+        })
+    };
+    let _outlet = (!sent.is_empty()).then(|| {
+        let mut out: shm_config::Outlet<ControlCommand> =
+            shm_config::Outlet::new(&bus, &controls, &bus.names().control_event).unwrap();
+        // Publish only once the recorder's subscriber exists (no sleep-and-hope).
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
+        while controls.dynamic_config().number_of_subscribers() == 0 {
+            assert!(std::time::Instant::now() < deadline, "never subscribed");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        for c in sent {
+            assert!(out.send(*c));
+        }
+        out
+    });
+    let (stats, _missed) = recorder.join().unwrap().expect("recorded");
+    let bytes = std::fs::read(&path).unwrap();
+    let commands: Vec<CommandJson> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/command")
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    assert_eq!(stats.commands as usize, commands.len());
+    commands
+}
+
+#[test]
+fn record_live_writes_every_command_of_the_controller() {
+    let sent: Vec<ControlCommand> = (1..=6)
+        .map(|k| ControlCommand {
+            flags: if k == 3 { 0 } else { CMD_STATE_VALID },
+            ..command(k)
+        })
+        .collect();
+    let commands = record_live_commands("cmd", &sent);
+    assert_eq!(commands.len(), 6, "every command recorded");
+    for (c, want) in commands.iter().zip(&sent) {
+        assert_eq!(*c, CommandJson::of(want));
+    }
+    assert!(!commands[2].valid && commands[3].valid);
+}
+
+#[test]
+fn without_a_controller_the_command_topic_stays_empty() {
+    assert!(record_live_commands("none", &[]).is_empty());
 }

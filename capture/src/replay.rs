@@ -19,7 +19,9 @@
 //!
 //! A PNG that does not decode is logged and published flagged corrupt with an
 //! empty payload, so that every frame of the recording is accounted for downstream;
-//! a malformed MCAP message is named, counted and skipped at load.
+//! a malformed MCAP message or damaged chunk is named, counted and skipped at load.
+//! A frame larger than the frame service takes is published flagged corrupt too:
+//! a bad frame, not the end of the source.
 
 mod decode;
 mod input;
@@ -86,6 +88,8 @@ pub struct ReplayStats {
     pub corrupt: u64,
     /// Malformed messages of an MCAP file, skipped.
     pub skipped: u64,
+    /// Damaged chunks of an MCAP file (bad CRC), skipped whole with their frames.
+    pub damaged_chunks: u64,
     /// Frames handed out after their deadline (decoding was too slow).
     pub late: u64,
     /// As fast as possible: frames whose pose never came back in time.
@@ -134,6 +138,7 @@ impl<'a> Replay<'a> {
     pub fn run(mut self) -> anyhow::Result<ReplayStats> {
         let mut stats = ReplayStats {
             skipped: self.recording.skipped(),
+            damaged_chunks: self.recording.damaged_chunks(),
             ..ReplayStats::default()
         };
         let (opts, bus) = (&self.opts, self.bus);

@@ -50,6 +50,10 @@ pub enum SynthError {
     Render(#[from] RenderError),
     #[error("frame {frame}: the pose feed gave no pose")]
     NoPose { frame: u64 },
+    /// A camera following a vehicle refused the vehicle's newest pose as the frame's
+    /// exposure (too old, unstamped, or on another clock).
+    #[error("frame {frame}: {why}")]
+    VehiclePose { frame: u64, why: String },
     #[error("cannot write {path}: {source}")]
     Io {
         path: PathBuf,

@@ -2,7 +2,8 @@
 //! frames `SynthSource` renders offline for the same scenario, in order, each with
 //! its true pose on the reference service at its capture time; a pose feed drives
 //! the camera instead of the scenario, and a frame the feed has no pose for is
-//! published flagged corrupt without a reference.
+//! published flagged corrupt without a reference; a camera following a vehicle that
+//! stopped never passes the vehicle's last pose off as a new exposure.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -155,6 +156,7 @@ fn the_live_camera_follows_a_vehicle_in_another_process() {
         let p = at.position;
         while !vehicle_stop.load(std::sync::atomic::Ordering::Relaxed) {
             let msg = ReferencePose {
+                t_ns: shm_config::monotonic_ns(),
                 position: [p.x, p.y, p.z],
                 quaternion_wxyz: at.wxyz(),
                 ..Default::default()
@@ -191,4 +193,81 @@ fn the_live_camera_follows_a_vehicle_in_another_process() {
     }
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     vehicle.join().unwrap();
+}
+
+#[test]
+fn a_vehicle_that_stops_yields_corrupt_frames_not_old_exposures() {
+    const N: usize = 16;
+    let tap = Tap::new("stop");
+    let prefix = tap.prefix.clone();
+    let at = Pose::from_rpy(Vector3::new(0.09, 0.15, 0.45), 0.0, 0.0, 0.1);
+    let bus = Bus::new(&prefix, &ServiceLimits::default(), "vehicle").unwrap();
+    let publisher = bus.vehicle().unwrap().publisher_builder().create().unwrap();
+    let camera_prefix = prefix.clone();
+    let camera = std::thread::spawn(move || {
+        let bus = Bus::new(&camera_prefix, &ServiceLimits::default(), "synth").unwrap();
+        let mut scenario = load_scenario(Path::new("hover")).unwrap();
+        scenario.rate = 40.0;
+        let opts = LiveOptions {
+            frames: Some(N as u64),
+            follow_vehicle: true,
+            ..LiveOptions::default()
+        };
+        let source = SynthSource::new(scenario).unwrap();
+        LiveSynth::open(source, &opts, &bus).unwrap().run().unwrap()
+    });
+    // The "vehicle": a pose every 5 ms until the camera sent 4 frames of it, then
+    // silent but still there (its last pose stays the newest one).
+    let p = at.position;
+    let (mut stamps, mut got, mut references) = (Vec::new(), Vec::new(), Vec::new());
+    let until = std::time::Instant::now() + Duration::from_secs(60);
+    while got.len() < N && std::time::Instant::now() < until {
+        let good = got
+            .iter()
+            .filter(|(h, _): &&(shm_config::FrameHeader, Vec<u8>)| h.flags == 0)
+            .count();
+        if good < 4 {
+            let t_ns = shm_config::monotonic_ns();
+            stamps.push(t_ns);
+            let msg = ReferencePose {
+                t_ns,
+                position: [p.x, p.y, p.z],
+                quaternion_wxyz: at.wxyz(),
+                ..Default::default()
+            };
+            publisher.send_copy(msg).unwrap();
+        }
+        while let Ok(Some(s)) = tap.frames.receive() {
+            got.push((*s.user_header(), s.payload().to_vec()));
+        }
+        tap.drain_references(&mut references);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let stats = camera.join().unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    tap.drain_references(&mut references);
+    assert_eq!(got.len(), N);
+    // The last frames are sampled many frame periods (25 ms) after the vehicle's
+    // last pose: refused, published corrupt without a reference.
+    assert!(
+        stats.stale >= 1 && stats.stale <= stats.corrupt,
+        "{stats:?}"
+    );
+    let (last, data) = got.last().unwrap();
+    assert_ne!(
+        last.flags & FRAME_FLAG_CORRUPT,
+        0,
+        "the last frame: stale pose"
+    );
+    assert!(data.is_empty());
+    assert!(!references.iter().any(|r| r.t_ns == last.capture_ns));
+    let good: Vec<_> = got.iter().filter(|(h, _)| h.flags == 0).collect();
+    assert!(good.len() >= 4);
+    let timed = stats.timing.exposure_to_sent().map_or(0, |s| s.count);
+    assert_eq!(timed, good.len() as u64);
+    for (h, _) in &good {
+        // Exposed when the vehicle was there: one of its stamps, with its truth.
+        assert!(stamps.contains(&h.capture_ns), "{h:?}");
+        assert!(references.iter().any(|r| r.t_ns == h.capture_ns));
+    }
 }

@@ -88,28 +88,35 @@ impl CarrierTracker {
         self.heading = Some(dir);
     }
 
-    /// One report: carrier velocity in W at `t_ns`.
-    pub fn on_report(&mut self, t_ns: u64, velocity_w: Vector3<f64>) -> Result<(), CarrierError> {
+    /// One report: carrier velocity in W at `t_ns`. Returns the velocity change (T
+    /// axes) when it came as a step (faster than `step_accel`): such a change is not
+    /// an acceleration to feed forward, the caller shapes it (`transient`).
+    pub fn on_report(
+        &mut self,
+        t_ns: u64,
+        velocity_w: Vector3<f64>,
+    ) -> Result<Option<Vector3<f64>>, CarrierError> {
         if !velocity_w.iter().all(|v| v.is_finite()) || velocity_w.norm() > MAX_SPEED {
             return Err(CarrierError::Malformed);
         }
         let v = self.r_tw * velocity_w;
+        let mut step = None;
         match self.last {
             Some((t, _)) if t_ns < t => return Err(CarrierError::OutOfOrder),
             Some((t, v_prev)) => {
                 let dt = t_ns.saturating_sub(t) as f64 * 1e-9;
                 if dt < MIN_DT_S {
-                    return Ok(());
+                    return Ok(None);
                 }
+                let raw = (v - v_prev) / dt;
                 if dt > MAX_DT_S {
                     self.accel = Vector3::zeros();
+                } else if raw.norm() > self.cfg.step_accel {
+                    // A step: the smooth estimate keeps what it had before it.
+                    step = Some(v - v_prev);
                 } else {
-                    let raw = (v - v_prev) / dt;
                     // First-order low-pass: reports are differentiated, so their noise
                     // would otherwise go straight into the thrust.
-                    // Not clamped to the feed-forward bound: the estimator needs the
-                    // whole velocity step of an abrupt reversal (the low-pass keeps
-                    // its integral), the thrust only what the airframe can follow.
                     let alpha = dt / (self.cfg.accel_tau_s + dt);
                     let lim = MAX_KINEMATIC_ACCEL;
                     self.accel =
@@ -120,7 +127,7 @@ impl CarrierTracker {
         }
         self.note_direction(t_ns, v);
         self.last = Some((t_ns, v));
-        Ok(())
+        Ok(step)
     }
 
     fn fresh(&self, now_ns: u64) -> Option<(f64, Vector3<f64>)> {
@@ -214,6 +221,30 @@ mod tests {
                 .unwrap();
         }
         assert_eq!(s.last_reversal_ns(), None);
+    }
+
+    /// An instant reversal comes back as a step and leaves the smooth acceleration as
+    /// it was; a ramp within `step_accel` is an acceleration, not a step.
+    #[test]
+    fn instant_changes_are_steps_and_ramps_are_accelerations() {
+        let cfg = CarrierConfig::default();
+        let mut c = CarrierTracker::new(cfg);
+        let ms = 1_000_000u64;
+        assert_eq!(c.on_report(0, Vector3::new(0.0, 0.3, 0.0)), Ok(None));
+        assert_eq!(c.on_report(10 * ms, Vector3::new(0.0, 0.3, 0.0)), Ok(None));
+        let step = c.on_report(20 * ms, Vector3::new(0.0, -0.3, 0.0)).unwrap();
+        assert!((step.unwrap() - Vector3::new(0.0, -0.6, 0.0)).norm() < 1e-12);
+        assert_eq!(c.acceleration(20 * ms), Vector3::zeros());
+        // 2 m/s^2 in 10 ms reports: 0.02 m/s a report, an acceleration.
+        let mut r = CarrierTracker::new(cfg);
+        for k in 0..50u64 {
+            let v = 0.02 * k as f64;
+            assert_eq!(
+                r.on_report(k * 10 * ms, Vector3::new(v, 0.0, 0.0)),
+                Ok(None)
+            );
+        }
+        assert!((r.acceleration(490 * ms).x - 2.0).abs() < 0.05);
     }
 
     /// The carrier's yaw in W rotates its reports into T axes.

@@ -152,9 +152,14 @@ pub struct EstimatorConfig {
     /// Vertical disturbance random-walk density, m^2/s^5: the vertical disturbance
     /// (thrust model error, ground effect) changes far more slowly than gusts.
     pub disturbance_noise_z: f64,
-    /// Position sigma of a vision pose without its own, metres.
+    /// Position sigma of a vision pose without its own, and the floor of one with
+    /// it, metres. A trade-off, measured: on the rendered 60 s hover the estimator's
+    /// correlated errors (up to 1 mm in y at heading 0) make the hover wobble at
+    /// 0.3 mm (RMS x / y 3.4 / 5.2 mm), not at 1 mm (3.5 / 3.8), but at 1 mm (and at
+    /// 0.6 mm) the moving landing at 100 ms latency misses 2 cm or does not land.
     pub vision_sigma_m: f64,
-    /// Position sigma of a reference pose without its own, metres.
+    /// Position sigma of a reference pose without its own, and the floor of one
+    /// with it, metres.
     pub reference_sigma_m: f64,
     /// Innovation gate: squared Mahalanobis distance (3 dof), e.g. 16.3 = p 0.001.
     pub gate_chi2: f64,
@@ -206,6 +211,9 @@ pub struct ModesConfig {
     pub climb_ceiling: f64,
     /// A reference pose younger than this steers, s.
     pub reference_timeout_s: f64,
+    /// While vision steers, a reference is fused only once the newest vision pose is
+    /// older than this, s (about two frame periods: one missed frame is no reason).
+    pub reference_after_vision_s: f64,
     /// Blind hold: time constant of the last velocity estimate's decay, s.
     pub velocity_decay_s: f64,
     /// The setpoint descends only while the newest vision pose is younger than this
@@ -223,6 +231,8 @@ pub struct ModesConfig {
     pub touchdown_speed: f64,
     /// ...within this of the expected touchdown height, metres...
     pub touchdown_window: f64,
+    /// (or, whatever the setpoint, within this of it: the gear is on the surface)...
+    pub touchdown_on_surface: f64,
     /// ...for this long, s.
     pub touchdown_dwell_s: f64,
     /// Thrust ramp from the touchdown thrust to 0, s.
@@ -237,6 +247,9 @@ pub struct ModesConfig {
     pub reversal_settle_s: f64,
     /// ...and it is not entered when the next reversal is due within this, s.
     pub reversal_lookahead_s: f64,
+    /// A reversal due within this, or seen less than this ago, takes a descent in the
+    /// final stretch back up to its top (`CarrierPhase::Abort`), s.
+    pub reversal_abort_s: f64,
     /// With one reversal seen and the interval unknown, the final stretch waits up to
     /// this long after it for the next (which teaches the interval), s.
     pub reversal_learn_s: f64,
@@ -251,6 +264,7 @@ impl Default for ModesConfig {
             climb_rate: 0.3,
             climb_ceiling: 2.5,
             reference_timeout_s: 0.3,
+            reference_after_vision_s: 0.12,
             velocity_decay_s: 0.5,
             descend_max_pose_age_s: 0.17,
             cone_r0: 0.004,
@@ -259,11 +273,13 @@ impl Default for ModesConfig {
             touchdown_margin: 0.02,
             touchdown_speed: 0.05,
             touchdown_window: 0.04,
+            touchdown_on_surface: 0.005,
             touchdown_dwell_s: 0.15,
             spool_down_s: 0.3,
             commit_height: 0.08,
             reversal_settle_s: 1.5,
             reversal_lookahead_s: 1.5,
+            reversal_abort_s: 0.4,
             reversal_learn_s: 10.0,
         }
     }
@@ -281,6 +297,20 @@ pub struct CarrierConfig {
     pub timeout_s: f64,
     /// Bound on the fed-forward acceleration, m/s^2.
     pub max_accel: f64,
+    /// A change between two reports faster than this is a step (an instant
+    /// reversal), m/s^2: it is not fed forward as an acceleration the airframe could
+    /// not give, but shaped into the setpoint (`transient`).
+    pub step_accel: f64,
+    /// Uncertainty of when a velocity change of the reports really happened, s:
+    /// the reporting chain's lag (a mocap bridge differentiates and low-passes the
+    /// carrier's positions). The estimator widens its position by dv times this, so
+    /// the first pose after a reversal corrects the position, not the velocity.
+    pub step_time_sigma_s: f64,
+    /// Natural frequency of the shaped return after a step, rad/s.
+    pub step_omega: f64,
+    /// Bound on the shaped return's acceleration, m/s^2 (below g tan(tilt_max), so
+    /// the position loop keeps a margin to correct with).
+    pub step_accel_max: f64,
 }
 
 impl Default for CarrierConfig {
@@ -290,6 +320,10 @@ impl Default for CarrierConfig {
             accel_tau_s: 0.05,
             timeout_s: 0.5,
             max_accel: 3.0,
+            step_accel: 4.0,
+            step_time_sigma_s: 0.03,
+            step_omega: 4.0,
+            step_accel_max: 2.5,
         }
     }
 }
@@ -330,6 +364,15 @@ fn within(field: &'static str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigErr
         field,
         v.is_finite() && v >= lo && v <= hi,
         &format!("must lie in [{lo}, {hi}]"),
+    )
+}
+
+/// `v` in [0, `bound`], where the bound is another field's value.
+fn up_to(field: &'static str, v: f64, bound_name: &str, bound: f64) -> Result<(), ConfigError> {
+    check(
+        field,
+        v.is_finite() && v >= 0.0 && v <= bound,
+        &format!("must lie in [0, {bound_name}]"),
     )
 }
 
@@ -433,6 +476,12 @@ impl ControllerConfig {
             0.0,
             10.0,
         )?;
+        within(
+            "modes.reference_after_vision_s",
+            m.reference_after_vision_s,
+            0.0,
+            10.0,
+        )?;
         positive("modes.velocity_decay_s", m.velocity_decay_s)?;
         within(
             "modes.descend_max_pose_age_s",
@@ -452,6 +501,12 @@ impl ControllerConfig {
         )?;
         positive("modes.touchdown_speed", m.touchdown_speed)?;
         positive("modes.touchdown_window", m.touchdown_window)?;
+        up_to(
+            "modes.touchdown_on_surface",
+            m.touchdown_on_surface,
+            "modes.touchdown_window",
+            m.touchdown_window,
+        )?;
         non_negative("modes.touchdown_dwell_s", m.touchdown_dwell_s)?;
         non_negative("modes.spool_down_s", m.spool_down_s)?;
         within("modes.commit_height", m.commit_height, 0.0, 1.0)?;
@@ -463,11 +518,21 @@ impl ControllerConfig {
             60.0,
         )?;
         within("modes.reversal_learn_s", m.reversal_learn_s, 0.0, 600.0)?;
+        up_to(
+            "modes.reversal_abort_s",
+            m.reversal_abort_s,
+            "modes.reversal_lookahead_s",
+            m.reversal_lookahead_s,
+        )?;
         let k = &self.carrier;
         within("carrier.yaw_in_world_rad", k.yaw_in_world_rad, -7.0, 7.0)?;
         within("carrier.accel_tau_s", k.accel_tau_s, 0.0, 5.0)?;
         positive("carrier.timeout_s", k.timeout_s)?;
         within("carrier.max_accel", k.max_accel, 0.0, 20.0)?;
+        within("carrier.step_accel", k.step_accel, 0.1, 1e4)?;
+        within("carrier.step_time_sigma_s", k.step_time_sigma_s, 0.0, 1.0)?;
+        within("carrier.step_omega", k.step_omega, 0.1, 50.0)?;
+        within("carrier.step_accel_max", k.step_accel_max, 0.1, 20.0)?;
         Ok(())
     }
 }

@@ -9,11 +9,12 @@ use crate::carrier::{CarrierError, CarrierTracker};
 use crate::config::{ConfigError, ControllerConfig, EstimatorKind};
 use crate::control::{LoopInput, PositionController};
 use crate::interface::{Command, Fusion, Measurement, Mode, Source, Telemetry};
-use crate::modes::{ModeInputs, ModeMachine, Steering};
+use crate::modes::{CarrierPhase, ModeInputs, ModeMachine, Steering};
 use crate::state::{
     ButterworthVelocity, Estimate, KalmanParams, LatencyKalman, PositionFix, VelocityEstimator,
     VelocityStep,
 };
+use crate::transient::StepTransient;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
 /// Carrier reports further apart than this are not turned into velocity steps (the
@@ -45,6 +46,8 @@ pub struct Controller {
     position_loop: PositionController,
     modes: ModeMachine,
     carrier: CarrierTracker,
+    /// The setpoint offset flying out the carrier's abrupt velocity steps.
+    transient: StepTransient,
     /// R_TB of the newest accepted pose (level until one arrives).
     body_rotation: UnitQuaternion<f64>,
     last_vision_ns: Option<u64>,
@@ -113,6 +116,7 @@ impl Controller {
             position_loop: PositionController::new(cfg.control, limits),
             modes,
             carrier: CarrierTracker::new(cfg.carrier),
+            transient: StepTransient::new(cfg.carrier.step_omega, cfg.carrier.step_accel_max),
             body_rotation: UnitQuaternion::identity(),
             last_vision_ns: None,
             vision_run: 0,
@@ -161,12 +165,16 @@ impl Controller {
         self.telemetry
     }
 
-    /// Camera pose -> CoG fix with the measurement's own attitude.
-    fn fix_of(&self, m: &Measurement, default_sigma: f64) -> (PositionFix, UnitQuaternion<f64>) {
+    /// Camera pose -> CoG fix with the measurement's own attitude. Its sigma is the
+    /// measurement's own, but never below `floor_sigma`: a pose's sigma is its fit's,
+    /// which does not know the model errors it leaves (on renders the moire y at
+    /// heading 0 is off by up to 1 mm in runs of frames), so the real-time process
+    /// (poses with sigmas) and the lock-stepped flights (without) weigh them alike.
+    fn fix_of(&self, m: &Measurement, floor_sigma: f64) -> (PositionFix, UnitQuaternion<f64>) {
         let r_tb = m.rotation * UnitQuaternion::from_rotation_matrix(&r_bc()).inverse();
         let position = m.position - r_tb * self.cfg.vehicle.t_bc;
-        let sigma = m.sigma.map_or(Vector3::repeat(default_sigma), |s| {
-            Vector3::new(s[0], s[1], s[2])
+        let sigma = m.sigma.map_or(Vector3::repeat(floor_sigma), |s| {
+            Vector3::new(s[0], s[1], s[2]).map(|v| v.max(floor_sigma))
         });
         (
             PositionFix {
@@ -230,14 +238,25 @@ impl Controller {
         self.refused += 1;
     }
 
-    /// A reference pose: fused only while vision is not steering (search, lost), so
-    /// a reference that disagrees with the target never pulls a landing.
+    /// Whether a reference captured at `t_ns` would be fused: not on the ground, and
+    /// not while vision steers with a current pose, so a reference that disagrees
+    /// with the target never pulls a landing. Between vision poses that stopped
+    /// (the target left the view in a reversal's tilt, a faulted frame) the
+    /// reference keeps the estimate from dead-reckoning on: the descent itself still
+    /// waits for vision (`modes`).
+    pub fn takes_reference(&self, t_ns: u64) -> bool {
+        match self.modes.mode() {
+            Mode::Touchdown | Mode::Idle => false,
+            Mode::Hover | Mode::Descend => self.last_vision_ns.is_none_or(|v| {
+                t_ns.saturating_sub(v) as f64 * 1e-9 > self.cfg.modes.reference_after_vision_s
+            }),
+            Mode::Search | Mode::Acquire | Mode::Hold | Mode::Climb => true,
+        }
+    }
+
+    /// A reference pose: fused when `takes_reference` says so.
     pub fn on_reference(&mut self, m: &Measurement) -> Fusion {
-        let vision_steering = matches!(
-            self.modes.mode(),
-            Mode::Hover | Mode::Descend | Mode::Touchdown | Mode::Idle
-        );
-        if vision_steering {
+        if !self.takes_reference(m.capture_ns) {
             return Fusion::None;
         }
         if !is_sane(m) {
@@ -264,17 +283,23 @@ impl Controller {
     /// predicted with it instead of being gated as outliers.
     pub fn on_carrier(&mut self, t_ns: u64, velocity: Vector3<f64>) -> Result<(), CarrierError> {
         let before = self.carrier.last_report();
-        self.carrier.on_report(t_ns, velocity)?;
+        let abrupt = self.carrier.on_report(t_ns, velocity)?;
         let flying = !matches!(self.modes.mode(), Mode::Idle | Mode::Touchdown);
         if let (Some((t0, v0)), Some((t1, v1))) = (before, self.carrier.last_report()) {
             let gap_s = t1.saturating_sub(t0) as f64 * 1e-9;
             let dv = v1 - v0;
+            let t_step = t0 + (t1.saturating_sub(t0)) / 2;
+            if let (true, Some(step)) = (flying, abrupt) {
+                self.transient.on_step(t_step, step);
+            }
             if flying && t1 > t0 && gap_s <= MAX_STEP_GAP_S && dv != Vector3::zeros() {
                 self.estimator.record_velocity_step(VelocityStep {
-                    t_ns: t0 + (t1 - t0) / 2,
+                    t_ns: t_step,
                     dv,
-                    // Uniform over the gap between the reports.
-                    time_variance_s2: gap_s * gap_s / 12.0,
+                    // Uniform over the gap between the reports, and the reports'
+                    // own lag.
+                    time_variance_s2: gap_s * gap_s / 12.0
+                        + self.cfg.carrier.step_time_sigma_s.powi(2),
                 });
             }
         }
@@ -287,21 +312,29 @@ impl Controller {
         self.contact_ns = Some(t_ns);
     }
 
-    /// Whether the final stretch of a descent must wait for the carrier: a reversal
-    /// throws the vehicle several centimetres off (the carrier's velocity step takes
-    /// the airframe a few tenths of a second to follow), so the gear must not meet the
+    /// What the carrier allows the final stretch of a descent: a reversal throws the
+    /// vehicle several centimetres off (the carrier's velocity step takes the
+    /// airframe a few tenths of a second to follow), so the gear must not meet the
     /// surface just after one, nor just before the next is due.
-    fn carrier_hold(&self, now_ns: u64) -> bool {
+    fn carrier_phase(&self, now_ns: u64) -> CarrierPhase {
         let m = &self.cfg.modes;
         let secs = |a: u64, b: u64| b.saturating_sub(a) as f64 * 1e-9;
         let recent = self
             .carrier
             .last_reversal_ns()
             .is_some_and(|t| secs(t, now_ns) < m.reversal_settle_s);
-        let due = self
-            .carrier
-            .next_reversal_ns()
-            .is_some_and(|t| t >= now_ns && secs(now_ns, t) < m.reversal_lookahead_s);
+        // Due within `within`, or overdue: a reversal a little later than the last
+        // interval predicts (the reports date it to within their spacing) still
+        // counts until it is seen or a settle time has passed without it.
+        let due = |within: f64| {
+            self.carrier.next_reversal_ns().is_some_and(|t| {
+                if t >= now_ns {
+                    secs(now_ns, t) < within
+                } else {
+                    secs(t, now_ns) < m.reversal_settle_s
+                }
+            })
+        };
         // One reversal seen, its interval not yet known: a shuttle whose next turn
         // cannot be predicted; wait (boundedly) for the second to learn it.
         let learning = self.carrier.next_reversal_ns().is_none()
@@ -309,7 +342,17 @@ impl Controller {
                 .carrier
                 .last_reversal_ns()
                 .is_some_and(|t| secs(t, now_ns) < m.reversal_learn_s);
-        recent || due || learning
+        let swinging = self
+            .carrier
+            .last_reversal_ns()
+            .is_some_and(|t| secs(t, now_ns) < m.reversal_abort_s);
+        if swinging || due(m.reversal_abort_s) {
+            CarrierPhase::Abort
+        } else if recent || due(m.reversal_lookahead_s) || learning {
+            CarrierPhase::Hold
+        } else {
+            CarrierPhase::Clear
+        }
     }
 
     fn camera_of(&self, cog: Vector3<f64>) -> Vector3<f64> {
@@ -338,7 +381,7 @@ impl Controller {
             position: est.map(|e| self.camera_of(e.position)),
             velocity: est.map(|e| e.velocity),
             resting_velocity: self.estimator.anchored().map(|e| e.velocity),
-            carrier_hold: self.carrier_hold(now_ns),
+            carrier: self.carrier_phase(now_ns),
             contact: self
                 .contact_ns
                 .is_some_and(|t| now_ns.saturating_sub(t) <= CONTACT_VALID_NS),
@@ -348,8 +391,11 @@ impl Controller {
         let level = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading);
         let setpoint_cog = g.position_setpoint - level * self.cfg.vehicle.t_bc;
         let carrier_v = self.carrier.velocity(now_ns);
-        let carrier_ff = self.carrier.acceleration(now_ns);
-        let mut ff = carrier_ff;
+        let offset = self.transient.advance(now_ns);
+        // What moves the vehicle relative to the world: the carrier's smooth
+        // acceleration and the shaped return after its steps.
+        let motion_ff = self.carrier.acceleration(now_ns) + offset.acceleration;
+        let mut ff = motion_ff;
         let hover = self.cfg.vehicle.mass_kg * self.cfg.vehicle.gravity;
         let (attitude, thrust, relative_accel, valid, velocity_used) = match (g.steering, est) {
             (Steering::Track, Some(e)) => {
@@ -361,8 +407,8 @@ impl Controller {
                         position: e.position,
                         velocity: e.velocity,
                         disturbance: e.disturbance,
-                        position_setpoint: setpoint_cog,
-                        velocity_setpoint: g.velocity_setpoint,
+                        position_setpoint: setpoint_cog + offset.position,
+                        velocity_setpoint: g.velocity_setpoint + offset.velocity,
                         position_feedback: true,
                         feedforward: ff,
                         heading,
@@ -405,11 +451,14 @@ impl Controller {
                         position_setpoint: Vector3::zeros(),
                         velocity_setpoint: g.velocity_setpoint,
                         position_feedback: false,
-                        feedforward: ff,
+                        // Blind, the velocity estimate fades (above), so the shaped
+                        // offset would have nothing consistent to be tracked against.
+                        feedforward: ff - offset.acceleration,
                         heading,
                     },
                 );
-                (out.attitude, out.thrust_n, out.relative_accel, false, v)
+                let relative = out.relative_accel - offset.acceleration;
+                (out.attitude, out.thrust_n, relative, false, v)
             }
             (Steering::SpoolDown { fraction }, _) => {
                 self.position_loop.reset();
@@ -430,7 +479,7 @@ impl Controller {
         // predicts with. On the ground (spool-down, idle) nothing moves relative to T.
         let flying = matches!(g.steering, Steering::Track | Steering::Blind);
         let vehicle_accel = if flying {
-            relative_accel + carrier_ff
+            relative_accel + motion_ff
         } else {
             Vector3::zeros()
         };

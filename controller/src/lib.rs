@@ -10,6 +10,7 @@
 //! - [`attitude`]: desired acceleration to (R_TB, thrust) within tilt and thrust limits.
 //! - [`control`]: the position loop (PID with feed-forward and anti-windup).
 //! - [`carrier`]: the carrier's velocity and acceleration from its reports.
+//! - [`transient`]: the setpoint offset that flies out an abrupt carrier velocity step.
 //! - [`modes`]: the flight-mode state machine (search, acquire, hover, descend, touchdown, lost).
 //! - [`controller`]: `Controller`, the pieces wired together.
 
@@ -21,6 +22,7 @@ pub mod controller;
 pub mod interface;
 pub mod modes;
 pub mod state;
+pub mod transient;
 
 pub use config::{ConfigError, ControllerConfig, EstimatorKind, Plan, PlanKind};
 pub use controller::Controller;

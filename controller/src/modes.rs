@@ -34,11 +34,24 @@ pub struct ModeInputs {
     /// commands since (on the ground the vehicle does not follow them); None: use
     /// `velocity`.
     pub resting_velocity: Option<Vector3<f64>>,
-    /// The carrier has just reversed or is about to: the descent waits above the
-    /// final stretch (`commit_height` above touchdown).
-    pub carrier_hold: bool,
+    /// Whether the carrier lets the final stretch be flown.
+    pub carrier: CarrierPhase,
     /// The vehicle reported ground contact.
     pub contact: bool,
+}
+
+/// What the carrier's reversals allow the final stretch of a descent (the last
+/// `commit_height` above touchdown), where a reversal's swing would reach the surface.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CarrierPhase {
+    /// No reversal near (or no carrier): descend.
+    #[default]
+    Clear,
+    /// A reversal just past or due soon: do not enter the final stretch.
+    Hold,
+    /// A reversal under way or imminent: leave the final stretch, back up to its top
+    /// (unless the gear is already at the surface).
+    Abort,
 }
 
 /// How the position loop is to be run this step.
@@ -243,7 +256,13 @@ impl ModeMachine {
             return false;
         };
         let c = &self.cfg;
-        let resting = p.z - self.setpoint.z > c.touchdown_margin
+        // Held up by the surface (commanded below where it stays), or at the
+        // touchdown height itself: a vehicle that sank onto the surface while its
+        // setpoint waited a little above it (the cone) is resting there too, and its
+        // estimator, which sees it not follow the commands, would otherwise drift.
+        let supported = p.z - self.setpoint.z > c.touchdown_margin
+            || (p.z - self.touchdown_height).abs() < c.touchdown_on_surface;
+        let resting = supported
             && v.z.abs() < c.touchdown_speed
             && (p.z - self.touchdown_height).abs() < c.touchdown_window;
         if !resting {
@@ -262,9 +281,15 @@ impl ModeMachine {
         } else {
             self.mode
         };
+        let current = inp
+            .last_vision_ns
+            .is_some_and(|t| Self::since(now, t) <= self.cfg.descend_max_pose_age_s);
+        // Without the target acquired, a current pose of either kind steers: a
+        // reference, or a vision pose of the run that is re-acquiring it (steering
+        // blind on those would drop what they say just as they return).
         let tracking = match acting {
             Mode::Hover | Mode::Descend => true,
-            Mode::Search | Mode::Hold | Mode::Climb => inp.reference_fresh,
+            Mode::Search | Mode::Hold | Mode::Climb => inp.reference_fresh || current,
             Mode::Idle | Mode::Touchdown | Mode::Acquire => false,
         };
         if tracking && !self.setpoint_live {
@@ -293,9 +318,6 @@ impl ModeMachine {
             Steering::Blind
         };
         let horizontal = Vector3::new(1.0, 1.0, 0.0);
-        let current = inp
-            .last_vision_ns
-            .is_some_and(|t| Self::since(now, t) <= self.cfg.descend_max_pose_age_s);
         let target = self.plan.setpoint;
         let mut error = 0.0;
         let mut radius = self.cfg.cone_r0;
@@ -321,12 +343,20 @@ impl ModeMachine {
                 // tried: with the cone slowing the stretch at 100 ms latency, the
                 // windows between reversals became too short to ever land).
                 let commit = self.touchdown_height + self.cfg.commit_height;
-                let stop = if inp.carrier_hold && self.setpoint.z >= commit {
-                    commit
-                } else {
-                    floor
+                let in_stretch = self.setpoint.z < commit;
+                let at_surface = self.setpoint.z <= self.touchdown_height;
+                let stop = match inp.carrier {
+                    CarrierPhase::Hold | CarrierPhase::Abort if !in_stretch => commit,
+                    _ => floor,
                 };
-                if arrived && inside && current && self.setpoint.z > stop {
+                if inp.carrier == CarrierPhase::Abort && in_stretch && !at_surface {
+                    // Out of the final stretch before the swing: a stretch stalled by
+                    // the cone must not still hang over the surface when the carrier
+                    // turns. It is flown again in the next window.
+                    let rate = self.cfg.climb_rate;
+                    self.setpoint.z = (self.setpoint.z + rate * dt).min(commit);
+                    self.velocity_setpoint.z = if self.setpoint.z < commit { rate } else { 0.0 };
+                } else if arrived && inside && current && self.setpoint.z > stop {
                     let rate = self.plan.descent_rate;
                     self.setpoint.z = (self.setpoint.z - rate * dt).max(stop);
                     self.velocity_setpoint.z = if self.setpoint.z > stop { -rate } else { 0.0 };

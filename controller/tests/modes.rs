@@ -3,7 +3,7 @@
 //! setpoint descend without a current vision pose.
 
 use controller::config::{ModesConfig, Plan, PlanKind};
-use controller::modes::{ModeInputs, ModeMachine, Steering};
+use controller::modes::{CarrierPhase, ModeInputs, ModeMachine, Steering};
 use controller::Mode;
 use nalgebra::Vector3;
 use proptest::prelude::*;
@@ -21,6 +21,22 @@ fn plan() -> Plan {
 
 fn machine() -> ModeMachine {
     ModeMachine::new(ModesConfig::default(), plan(), 0.10, 0.4)
+}
+
+/// Inputs with a vision pose of every frame (the newest at the frame before `now`),
+/// `run` of them in a row, the vehicle resting at `position`.
+fn seeing_at(now: u64, run: u32, position: Vector3<f64>, carrier: CarrierPhase) -> ModeInputs {
+    ModeInputs {
+        now_ns: now,
+        last_vision_ns: Some(now - now % FRAME),
+        vision_run: run,
+        reference_fresh: false,
+        position: Some(position),
+        velocity: Some(Vector3::zeros()),
+        resting_velocity: None,
+        carrier,
+        contact: false,
+    }
 }
 
 /// A world where the vehicle sits exactly at the setpoint (perfect tracking) unless
@@ -57,7 +73,7 @@ impl Driver {
             position: Some(self.position + offset),
             velocity: Some(Vector3::zeros()),
             resting_velocity: None,
-            carrier_hold: false,
+            carrier: CarrierPhase::Clear,
             contact: false,
         });
         self.position = g.position_setpoint;
@@ -167,7 +183,11 @@ fn touchdown_when_the_surface_stops_the_descent_then_disarm() {
         d.position.z = d.position.z.max(surface_cam);
         if g.mode == Mode::Touchdown {
             touched = true;
-            assert!(g.position_setpoint.z < surface_cam - cfg.touchdown_margin);
+            // Held up by the surface, or resting at its height.
+            assert!(
+                g.position_setpoint.z < surface_cam - cfg.touchdown_margin
+                    || (d.position.z - surface_cam).abs() < cfg.touchdown_on_surface
+            );
             break;
         }
     }
@@ -176,6 +196,49 @@ fn touchdown_when_the_surface_stops_the_descent_then_disarm() {
     assert!(matches!(g.steering, Steering::SpoolDown { fraction } if fraction < 1.0));
     assert!(d.run_until(Mode::Idle, true, cfg.spool_down_s + 0.05));
     assert_eq!(d.step(true, Vector3::zeros()).steering, Steering::Off);
+}
+
+/// A vehicle that sank onto the surface while the cone held its setpoint a little
+/// above it rests there: touchdown, though it is not commanded below where it is.
+/// Hovering still, higher than `touchdown_on_surface` above it, is not.
+#[test]
+fn resting_on_the_surface_below_a_waiting_setpoint_is_touchdown() {
+    let cfg = ModesConfig::default();
+    let surface_cam = plan().surface_height + 0.10;
+    let mut m = machine();
+    let mut now: u64 = 0;
+    let mut run = 0;
+    let inputs = |now, run, position| seeing_at(now, run, position, CarrierPhase::Clear);
+    // Through acquisition and the hover, at the setpoint.
+    while m.mode() != Mode::Descend {
+        if now.is_multiple_of(FRAME) {
+            run += 1;
+        }
+        m.step(&inputs(now, run, plan().setpoint));
+        now += STEP;
+        assert!(now < 5_000_000_000, "never descended");
+    }
+    // Far outside the cone (the setpoint stops) at heights: 8 mm above the surface
+    // stays in Descend; on it, touchdown within the dwell.
+    let off = Vector3::new(0.05, 0.0, 0.0);
+    for (height, expect) in [(0.008, false), (0.0, true)] {
+        let mut touched = false;
+        for _ in 0..100 {
+            if now.is_multiple_of(FRAME) {
+                run += 1;
+            }
+            let mut p = plan().setpoint + off;
+            p.z = surface_cam + height;
+            let g = m.step(&inputs(now, run, p));
+            now += STEP;
+            if g.mode == Mode::Touchdown {
+                assert!(g.position_setpoint.z > surface_cam + cfg.touchdown_margin);
+                touched = true;
+                break;
+            }
+        }
+        assert_eq!(touched, expect, "at {height} m above the surface");
+    }
 }
 
 #[test]
@@ -195,7 +258,7 @@ fn contact_report_means_touchdown() {
             position: Some(plan().setpoint),
             velocity: Some(Vector3::zeros()),
             resting_velocity: None,
-            carrier_hold: false,
+            carrier: CarrierPhase::Clear,
             contact: m.mode() == Mode::Descend,
         });
         if g.mode == Mode::Touchdown {
@@ -234,7 +297,7 @@ proptest! {
                 position: Some(Vector3::new(plan().setpoint.x + dx, plan().setpoint.y, z)),
                 velocity: Some(Vector3::zeros()),
                 resting_velocity: None,
-            carrier_hold: false,
+            carrier: CarrierPhase::Clear,
             contact: false,
             });
             let current = last_vision.is_some_and(|t| (now - t) as f64 * 1e-9 <= cfg.descend_max_pose_age_s);
@@ -250,4 +313,77 @@ proptest! {
             now += STEP * 3;
         }
     }
+}
+
+/// The carrier's phases in the final stretch: Hold stops a descent at the stretch's
+/// top, Abort takes one already inside it back up there (never higher), and Abort
+/// leaves a setpoint already at the surface alone.
+#[test]
+fn a_reversal_keeps_the_final_stretch_clear() {
+    let cfg = ModesConfig::default();
+    let touchdown = plan().surface_height + 0.10;
+    let commit = touchdown + cfg.commit_height;
+    let mut m = machine();
+    let mut now: u64 = 0;
+    let mut run = 0;
+    let mut step = |m: &mut ModeMachine, phase: CarrierPhase, p: Option<Vector3<f64>>| {
+        if now.is_multiple_of(FRAME) {
+            run += 1;
+        }
+        let at = p.unwrap_or(m.plan().setpoint);
+        let g = m.step(&seeing_at(now, run, at, phase));
+        now += STEP;
+        g
+    };
+    // Perfect tracking: the vehicle is where the setpoint was.
+    let mut at = None;
+    let mut hold_top = None;
+    for _ in 0..2000 {
+        let g = step(&mut m, CarrierPhase::Hold, at);
+        at = Some(g.position_setpoint);
+        if m.mode() == Mode::Descend && (g.position_setpoint.z - commit).abs() < 1e-12 {
+            hold_top = Some(g.position_setpoint.z);
+            break;
+        }
+    }
+    assert!(
+        hold_top.is_some(),
+        "Hold stops the descent at the stretch's top"
+    );
+    for _ in 0..50 {
+        let g = step(&mut m, CarrierPhase::Hold, at);
+        assert_eq!(g.position_setpoint.z, commit);
+        at = Some(g.position_setpoint);
+    }
+    // Clear: into the stretch, to halfway down it.
+    let half = touchdown + cfg.commit_height / 2.0;
+    loop {
+        let g = step(&mut m, CarrierPhase::Clear, at);
+        at = Some(g.position_setpoint);
+        if g.position_setpoint.z < half {
+            break;
+        }
+    }
+    // Abort: back up, at the climb rate, to the top and no further.
+    let z0 = at.unwrap().z;
+    let g = step(&mut m, CarrierPhase::Abort, at);
+    assert!(g.position_setpoint.z > z0);
+    assert!(g.velocity_setpoint.z > 0.0);
+    for _ in 0..200 {
+        let g = step(&mut m, CarrierPhase::Abort, at);
+        assert!(g.position_setpoint.z <= commit + 1e-12);
+        at = Some(g.position_setpoint);
+    }
+    assert!((at.unwrap().z - commit).abs() < 1e-12);
+    // Down to the surface with Clear; then Abort changes nothing there.
+    loop {
+        let g = step(&mut m, CarrierPhase::Clear, at);
+        at = Some(g.position_setpoint);
+        if g.position_setpoint.z <= touchdown {
+            break;
+        }
+    }
+    let z_surface = at.unwrap().z;
+    let g = step(&mut m, CarrierPhase::Abort, at);
+    assert!(g.position_setpoint.z <= z_surface);
 }

@@ -316,8 +316,7 @@ fn sim_moving_touchdown_within_2cm_at_100ms() {
     assert!(failures.is_empty(), "{failures:?}");
 }
 
-/// The issue's sweep: "no touchdown outside the landing surface in 50 seeded runs of
-/// each", static and moving, at 50 and 100 ms. Run with `--ignored --nocapture`.
+/// One landing, chosen by the environment (MOVING, LATENCY, SEED, SIM_DEBUG).
 #[test]
 #[ignore = "debugging aid"]
 fn sim_debug_one() {
@@ -330,13 +329,18 @@ fn sim_debug_one() {
     println!("{l:?}");
 }
 
+/// The issue's sweep: "no touchdown outside the landing surface in 50 seeded runs of
+/// each", static and moving, at 50 and 100 ms. Run with `--ignored --nocapture`.
 #[test]
 #[ignore = "50-seed sweep, run on demand"]
 fn sim_touchdown_sweep_50_seeds() {
+    // At 50 ms the touchdown bars (1 cm static, 2 cm moving); at 100 ms the issue
+    // asks that the landing still succeeds (on the surface, disarmed) and for the
+    // error, which `landings` prints.
     let mut failures = Vec::new();
-    for latency in [0.05, 0.10] {
-        failures.extend(landings(false, latency, 100..150, 0.010));
-        failures.extend(landings(true, latency, 100..150, 0.020));
-    }
+    failures.extend(landings(false, 0.05, 100..150, 0.010));
+    failures.extend(landings(true, 0.05, 100..150, 0.020));
+    failures.extend(landings(false, 0.10, 100..150, f64::INFINITY));
+    failures.extend(landings(true, 0.10, 100..150, f64::INFINITY));
     assert!(failures.is_empty(), "{failures:?}");
 }

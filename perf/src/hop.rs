@@ -275,7 +275,7 @@ fn iceoryx_receiver(
     realtime_receiver();
     let _ = ready.send(Ok(()));
     let mut stop = false;
-    let _ = waitset.wait_and_process(|id| {
+    let _ = shm_config::wake::wait_and_process(&waitset, |id| {
         if id.has_event_from(&guard) {
             let _ = listener.try_wait(|_| {});
             while let Ok(Some(sample)) = sub.receive() {

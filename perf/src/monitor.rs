@@ -126,7 +126,8 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
     let mut failure: Option<anyhow::Error> = None;
     let mut receive_errors = 0u64;
 
-    let result = waitset.wait_and_process(|id| {
+    // Only SIGINT/SIGTERM end it: a SIGCONT or SIGURG wakes the WaitSet and is waited through.
+    let result = shm_config::wake::wait_and_process(&waitset, |id| {
         // Drain every queue on any wake-up (a publisher that forgets to notify is still
         // read at the tick rate). Listeners are emptied so the WaitSet sleeps again.
         let _ = pose_listener.try_wait(|_| {});

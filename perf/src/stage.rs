@@ -5,13 +5,25 @@
 //! single subscriber to the pose service sees the whole pipeline without touching the
 //! frames. A stamp of 0 means "not set" and a stage whose end precedes its start (a
 //! corrupt or foreign message) is skipped rather than recorded as a huge value.
+//!
+//! Two latencies end at a command, and they answer different questions:
+//! - exposure -> command ([`Stage::CaptureToCommand`]): the age of the measurement
+//!   the control law acts on (what its latency compensation undoes). It includes the
+//!   camera's own latency ([`Stage::CaptureToPublish`]: readout and transfer of a
+//!   real camera, the render of the synthetic one), which is a property of the camera;
+//! - frame sent -> command ([`Stage::FrameToCommand`]): from the frame's arrival on
+//!   the frame service to the command, the ground station's own share (its bar).
+//!
+//! Both count the first command after each new pose only: the controller's ticks in
+//! between reuse the pose and would measure its age, not the loop.
 
-use shm_config::messages::PoseMsg;
+use shm_config::messages::{ControlCommand, PoseMsg};
 
 /// One measured span of the pipeline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Stage {
-    /// Source handed the frame out -> frame sample sent (conversion, copy into shm).
+    /// Exposure (`capture_ns`) -> frame sample sent: the camera's own latency (a real
+    /// camera's readout, transfer and conversion; the synthetic camera's render).
     CaptureToPublish,
     /// Frame sample sent -> estimator took it (the IPC hop plus the estimator's wake-up).
     PublishToReceive,
@@ -25,14 +37,17 @@ pub enum Stage {
     CaptureToPose,
     /// Pose sent -> this monitor received it (the pose hop; measured here).
     PoseHop,
-    /// Source handed the frame out -> the controller's command from its pose: the
-    /// latency the vehicle feels (from each `ControlCommand`, not from poses).
+    /// Exposure -> the controller's first command from its pose: the age of the
+    /// measurement the control law acts on (camera latency included).
     CaptureToCommand,
+    /// Frame sent on the frame service -> the controller's first command from its
+    /// pose: the ground station's capture -> command (the camera left out).
+    FrameToCommand,
 }
 
 impl Stage {
     /// Every stage, in pipeline order (the order of tables and plot legends).
-    pub const ALL: [Stage; 8] = [
+    pub const ALL: [Stage; 9] = [
         Stage::CaptureToPublish,
         Stage::PublishToReceive,
         Stage::ReceiveToStart,
@@ -41,6 +56,7 @@ impl Stage {
         Stage::CaptureToPose,
         Stage::PoseHop,
         Stage::CaptureToCommand,
+        Stage::FrameToCommand,
     ];
 
     /// The tag of the stage's histograms in an interval log: no spaces, commas or '='
@@ -55,20 +71,22 @@ impl Stage {
             Stage::CaptureToPose => "capture_to_pose",
             Stage::PoseHop => "pose_hop",
             Stage::CaptureToCommand => "capture_to_command",
+            Stage::FrameToCommand => "frame_to_command",
         }
     }
 
     /// The human label of the stage (tables, plot legends).
     pub fn label(self) -> &'static str {
         match self {
-            Stage::CaptureToPublish => "capture->publish",
+            Stage::CaptureToPublish => "camera exp->sent",
             Stage::PublishToReceive => "publish->receive",
             Stage::ReceiveToStart => "receive->start",
             Stage::Estimation => "estimation",
             Stage::EndToPosePublish => "end->pose publish",
             Stage::CaptureToPose => "capture->pose",
             Stage::PoseHop => "pose hop",
-            Stage::CaptureToCommand => "capture->command",
+            Stage::CaptureToCommand => "exposure->command",
+            Stage::FrameToCommand => "frame->command",
         }
     }
 
@@ -121,6 +139,62 @@ pub fn pose_spans(p: &PoseMsg, received_ns: u64) -> [(Stage, Option<u64>); 7] {
     ]
 }
 
+/// The pose a command came from, as the monitor and the summary join them: the
+/// frame it measured and when that frame was sent and exposed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PoseOrigin {
+    pub frame_sequence: u64,
+    pub capture_ns: u64,
+    pub frame_publish_ns: u64,
+}
+
+/// Joins commands to the poses they came from and gives, for the first command after
+/// each new pose, (exposure -> command, frame sent -> command) in ns. It remembers
+/// the last [`CommandLatency::REMEMBERED`] poses (a command follows its pose within
+/// a few ms; the bound keeps a monitor that runs for days small).
+#[derive(Debug, Default)]
+pub struct CommandLatency {
+    poses: std::collections::VecDeque<PoseOrigin>,
+    last_capture_ns: u64,
+}
+
+impl CommandLatency {
+    pub const REMEMBERED: usize = 256;
+
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A pose seen on the pose service (before the commands made from it).
+    pub fn on_pose(&mut self, p: &PoseMsg) {
+        if self.poses.len() == Self::REMEMBERED {
+            self.poses.pop_front();
+        }
+        self.poses.push_back(PoseOrigin {
+            frame_sequence: p.frame_sequence,
+            capture_ns: p.capture_ns,
+            frame_publish_ns: p.frame_publish_ns,
+        });
+    }
+
+    /// A command: `None` when it reuses the pose of an earlier command (or has none);
+    /// else its two latencies, the second `None` when its pose was not seen.
+    pub fn on_command(&mut self, c: &ControlCommand) -> Option<(Option<u64>, Option<u64>)> {
+        if c.pose_capture_ns == 0 || c.pose_capture_ns == self.last_capture_ns {
+            return None;
+        }
+        self.last_capture_ns = c.pose_capture_ns;
+        let exposure = span_ns(c.pose_capture_ns, c.t_ns);
+        let sent = self
+            .poses
+            .iter()
+            .rev()
+            .find(|p| p.frame_sequence == c.pose_sequence && p.capture_ns == c.pose_capture_ns)
+            .and_then(|p| span_ns(p.frame_publish_ns, c.t_ns));
+        Some((exposure, sent))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -162,5 +236,49 @@ mod tests {
             assert!(!s.tag().contains([' ', ',', '=']));
         }
         assert_eq!(Stage::from_tag("nope"), None);
+    }
+
+    #[test]
+    fn a_command_is_timed_once_from_the_exposure_and_from_the_frame_sent() {
+        let mut j = CommandLatency::new();
+        let pose = |seq: u64, capture: u64, sent: u64| PoseMsg {
+            frame_sequence: seq,
+            capture_ns: capture,
+            frame_publish_ns: sent,
+            ..Default::default()
+        };
+        let cmd = |seq: u64, capture: u64, t: u64| ControlCommand {
+            pose_sequence: seq,
+            pose_capture_ns: capture,
+            t_ns: t,
+            ..Default::default()
+        };
+        // No pose yet: nothing to time.
+        assert_eq!(j.on_command(&cmd(0, 0, 500)), None);
+        // Exposed at 1_000, rendered 25 us, sent at 26_000; command at 28_000.
+        j.on_pose(&pose(7, 1_000, 26_000));
+        assert_eq!(
+            j.on_command(&cmd(7, 1_000, 28_000)),
+            Some((Some(27_000), Some(2_000)))
+        );
+        // A tick reusing the same pose is not a new latency.
+        assert_eq!(j.on_command(&cmd(7, 1_000, 40_000)), None);
+        // A command whose pose the monitor missed: the exposure part only.
+        assert_eq!(
+            j.on_command(&cmd(9, 90_000, 95_000)),
+            Some((Some(5_000), None))
+        );
+        // The pose memory is bounded and the oldest pose goes first.
+        for k in 0..CommandLatency::REMEMBERED as u64 + 1 {
+            j.on_pose(&pose(100 + k, 200_000 + k, 210_000 + k));
+        }
+        assert_eq!(
+            j.on_command(&cmd(100, 200_000, 300_000)),
+            Some((Some(100_000), None))
+        );
+        assert_eq!(
+            j.on_command(&cmd(101, 200_001, 300_000)),
+            Some((Some(99_999), Some(89_999)))
+        );
     }
 }

@@ -9,7 +9,7 @@ use crate::accuracy::{Accuracy, AxisErrors, ANGLE_TAG, POSITION_TAG};
 use crate::interval_log::{IntervalLog, LogError};
 use crate::latency::{new_histogram, StageHistograms, Summary};
 use crate::rates::{poses_lost, Counts, SequenceTracker};
-use crate::stage::{pose_spans, span_ns, Stage};
+use crate::stage::{pose_spans, CommandLatency, Stage};
 use hdrhistogram::Histogram;
 use shm_config::messages::{ControlCommand, FrameHeader, PoseMsg, ReferencePose};
 use std::io::Write;
@@ -69,6 +69,7 @@ pub struct Tally {
     total_counts: Counts,
     frames: SequenceTracker,
     poses: SequenceTracker,
+    commands: CommandLatency,
     accuracy: Accuracy,
     total_position_um: Histogram<u64>,
     total_angle_urad: Histogram<u64>,
@@ -88,6 +89,7 @@ impl Tally {
             total_counts: Counts::default(),
             frames: SequenceTracker::default(),
             poses: SequenceTracker::default(),
+            commands: CommandLatency::new(),
             accuracy: Accuracy::new(tolerance_ns),
             total_position_um: new_histogram(),
             total_angle_urad: new_histogram(),
@@ -114,14 +116,22 @@ impl Tally {
             c.over_budget += 1;
         }
         self.accuracy.add_pose(*p);
+        self.commands.on_pose(p);
     }
 
-    /// A command of the landing controller: capture of the pose it came from to the
-    /// command ([`Stage::CaptureToCommand`]).
+    /// A command of the landing controller: the first one after each new pose is
+    /// timed from the pose's exposure ([`Stage::CaptureToCommand`]) and from its frame
+    /// sent ([`Stage::FrameToCommand`]); poses are drained before commands, so the
+    /// pose is known by then.
     pub fn on_command(&mut self, c: &ControlCommand) {
         self.counts.commands += 1;
-        if let Some(ns) = span_ns(c.pose_capture_ns, c.t_ns) {
-            self.interval.record(Stage::CaptureToCommand, ns);
+        if let Some((exposure, sent)) = self.commands.on_command(c) {
+            if let Some(ns) = exposure {
+                self.interval.record(Stage::CaptureToCommand, ns);
+            }
+            if let Some(ns) = sent {
+                self.interval.record(Stage::FrameToCommand, ns);
+            }
         }
     }
 
@@ -252,6 +262,16 @@ mod tests {
         // Frame 1 skipped by the estimator (and said so); pose of 3 lost in transit.
         t.on_pose(&pose(2, 1_100_000_000, false, 1), 1_101_400_000);
         t.on_pose(&pose(4, 1_200_000_000, true, 0), 1_201_400_000);
+        // The controller's command from pose 4, 1.5 ms after its frame was sent; then
+        // a tick reusing that pose (not timed again).
+        for at in [1_201_700_000, 1_220_000_000] {
+            t.on_command(&ControlCommand {
+                pose_sequence: 4,
+                pose_capture_ns: 1_200_000_000,
+                t_ns: at,
+                ..Default::default()
+            });
+        }
         let s = t.roll(1.0, 1.0, Some(&mut log)).unwrap();
         let c = s.counts;
         assert_eq!(
@@ -269,6 +289,12 @@ mod tests {
         assert_eq!(stage(Stage::CaptureToPose).count, 3);
         assert!((stage(Stage::Estimation).p50 as f64 - 1e6).abs() < 1e3);
         assert!((stage(Stage::PoseHop).max as f64 - 100_000.0).abs() < 100.0);
+        assert_eq!(c.commands, 2);
+        let own = stage(Stage::FrameToCommand);
+        assert_eq!(own.count, 1);
+        assert!((own.max as f64 - 1_500_000.0).abs() < 2e3, "{own:?}");
+        let all = stage(Stage::CaptureToCommand);
+        assert!((all.max as f64 - 1_700_000.0).abs() < 2e3, "{all:?}");
         assert_eq!(s.accuracy.scored, 1);
         assert!((s.accuracy.position_max_m - 0.003).abs() < 1e-5);
         // The pose is 3 mm BELOW its reference: the per-axis cross-check keeps the sign.

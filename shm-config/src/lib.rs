@@ -13,6 +13,7 @@
 //! - [`sched`]: real-time scheduling of the time-critical processes.
 //! - [`testing`]: a prefix and a scratch directory per test, for every member's tests.
 //! - [`node`]: a process's start: config and prefix, setup errors as exit code 2.
+//! - [`wake`]: WaitSet loops that stop on SIGINT/SIGTERM only, not on any signal.
 
 pub mod bus;
 pub mod clock;
@@ -23,6 +24,7 @@ pub mod node;
 pub mod ports;
 pub mod sched;
 pub mod testing;
+pub mod wake;
 
 pub use bus::{Bus, BusError, LeftoverGuard};
 pub use clock::monotonic_ns;

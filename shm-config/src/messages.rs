@@ -84,9 +84,13 @@ pub struct FrameHeader {
     /// Counts every frame the source handed out (corrupt ones too), from 0; a gap
     /// seen by a subscriber is a frame the transport or the subscriber dropped.
     pub sequence: u64,
-    /// When the source handed the frame out (sensor exposure for a camera).
+    /// The time of the frame: its exposure (middle row of a rolling shutter, as
+    /// CONVENTIONS.md says), what the estimator and the controller's latency
+    /// compensation use; a replay stamps the hand-out.
     pub capture_ns: u64,
-    /// When the sample was sent on the frame service.
+    /// When the sample was sent on the frame service: the frame's arrival at the
+    /// ground station. `publish_ns - capture_ns` is the camera's own latency (readout
+    /// and transfer; the synthetic camera's render), not the ground station's.
     pub publish_ns: u64,
     /// Time of the frame in its recording (truth.csv `t_ns`), or `capture_ns` live.
     pub source_t_ns: u64,
@@ -369,8 +373,10 @@ pub struct ControlCommand {
     pub t_ns: u64,
     /// `PoseMsg::frame_sequence` of the newest pose the command used.
     pub pose_sequence: u64,
-    /// `PoseMsg::capture_ns` of that pose: `t_ns - pose_capture_ns` is capture to
-    /// command, the latency the loop feels.
+    /// `PoseMsg::capture_ns` of that pose: `t_ns - pose_capture_ns` is exposure to
+    /// command, the age of the measurement the loop acts on (camera included); the
+    /// ground station's own capture -> command starts at the pose's
+    /// `frame_publish_ns` instead (joined by `pose_sequence`, see perf's stage).
     pub pose_capture_ns: u64,
     /// When the command was sent.
     pub publish_ns: u64,

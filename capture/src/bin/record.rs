@@ -1,5 +1,6 @@
-//! `record`: frames, poses and references of a running process set into an MCAP file
-//! that Foxglove opens (images foxglove.RawImage, poses foxglove.PoseInFrame).
+//! `record`: frames, poses, references and controller commands of a running process
+//! set into an MCAP file that Foxglove opens (images foxglove.RawImage, poses
+//! foxglove.PoseInFrame, commands JSON on /command).
 
 use anyhow::Result;
 use capture::record::{record_live, Compression};
@@ -15,7 +16,7 @@ use std::time::Duration;
 #[command(
     name = "record",
     version,
-    about = "Record the frame, pose and reference services into an MCAP file (Foxglove).",
+    about = "Record the frame, pose, reference and command services into an MCAP file (Foxglove).",
     after_help = "Examples:\n  record --out run.mcap --for 30\n  record --out run.mcap --prefix gs2 --compression zstd"
 )]
 struct Cli {
@@ -61,13 +62,14 @@ fn run(cli: Cli) -> Result<()> {
     eprintln!("record: {} <- process set `{prefix}`", cli.out.display());
     let (stats, missed) = record_live(&bus, &cli.out, cli.compression, duration)?;
     println!(
-        "record: wrote {}: {} frames ({} skipped as corrupt), {} poses ({} valid), {} references",
+        "record: wrote {}: {} frames ({} skipped as corrupt), {} poses ({} valid), {} references, {} commands",
         cli.out.display(),
         stats.frames,
         stats.frames_skipped,
         stats.poses,
         stats.valid_poses,
-        stats.references
+        stats.references,
+        stats.commands
     );
     if missed.frames > 0 || missed.poses > 0 {
         println!(

@@ -147,13 +147,17 @@ fn setup(args: Args) -> anyhow::Result<Setup> {
     // Fail here, as a setup error, on an unreadable recording.
     let rec = Recorded::load(&opts.input)?;
     eprintln!(
-        "replay: {}: {} frames{}{}",
+        "replay: {}: {} frames{}{}{}",
         opts.input,
         rec.len(),
         if rec.has_truth() { " with truth" } else { "" },
         match rec.skipped() {
             0 => String::new(),
             n => format!(", {n} malformed messages skipped"),
+        },
+        match rec.damaged_chunks() {
+            0 => String::new(),
+            n => format!(", {n} damaged chunks skipped"),
         }
     );
     let bus = Bus::new(&prefix, &cfg.services, "replay").context("opening the bus")?;
@@ -165,10 +169,11 @@ fn run((opts, bus, rec): Setup) -> anyhow::Result<()> {
     let stats = Replay::with_recording(&opts, &bus, rec)?.run()?;
     let span_s = (stats.last_ns.saturating_sub(stats.first_ns)) as f64 * 1e-9;
     eprintln!(
-        "replay: {} frames ({} corrupt, {} skipped, {} late, {} without pose) in {:.3} s{}",
+        "replay: {} frames ({} corrupt, {} skipped, {} damaged chunks, {} late, {} without pose) in {:.3} s{}",
         stats.published,
         stats.corrupt,
         stats.skipped,
+        stats.damaged_chunks,
         stats.late,
         stats.pose_timeouts,
         span_s,

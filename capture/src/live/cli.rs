@@ -168,17 +168,24 @@ impl LiveSetup {
     }
 }
 
-/// The closing line of a run.
+/// The closing lines of a run: counts and render time, then (following a vehicle) the
+/// camera's latency split into pose age and render.
 pub fn report(stats: &LiveStats) -> String {
     let span_s = stats.last_ns.saturating_sub(stats.first_ns) as f64 * 1e-9;
     let n = stats.published.max(1) as f64;
-    format!(
-        "synth: {} frames ({} corrupt, {} late) in {span_s:.3} s; render mean {:.1} ms, max {:.1} ms{}",
+    let mut out = format!(
+        "synth: {} frames ({} corrupt, {} of them for a stale vehicle pose, {} late) in {span_s:.3} s; render mean {:.1} ms, max {:.1} ms{}",
         stats.published,
         stats.corrupt,
+        stats.stale,
         stats.late,
         stats.render_total_ns as f64 / n * 1e-6,
         stats.render_max_ns as f64 * 1e-6,
         if stats.interrupted { ", interrupted" } else { "" }
-    )
+    );
+    if stats.timing.exposure_to_sent().is_some() {
+        out += "\nsynth: ";
+        out += &stats.timing.describe();
+    }
+    out
 }

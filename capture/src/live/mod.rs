@@ -16,7 +16,9 @@
 //! frames keep their spacing instead of going out in a catch-up burst.
 //!
 //! The poses come from the scenario, from the set's vehicle service
-//! ([`LiveOptions::follow_vehicle`]: a simulated vehicle in another process), or
+//! ([`LiveOptions::follow_vehicle`]: a simulated vehicle in another process; a pose
+//! older than a frame period is refused, [`timing`], so a vehicle that stopped never
+//! yields frames claiming an exposure long past), or
 //! from a pose feed ([`SynthSource::with_pose_feed`], in-process). A frame whose pose the
 //! feed does not give, or whose render fails, is published flagged corrupt with an
 //! empty payload, so every frame is accounted for downstream.
@@ -25,8 +27,9 @@
 //! never takes the CPU the estimator needs. After the last frame the ports stay open
 //! for [`crate::replay::END_LINGER`], so subscribers get the last samples.
 
-pub mod cli;
-pub mod pool;
+pub mod cli; // `synth live`: its command line, setup and closing line
+pub mod pool; // the render threads, scheduled below the estimator
+pub mod timing; // the camera's own latency: pose age + render, and stale poses refused
 
 use std::time::Duration;
 
@@ -38,6 +41,7 @@ use shm_config::{clock, Bus, ReferencePose};
 use crate::replay::{FrameMeta, FrameOutlet, Sent};
 use crate::synth::{SynthError, SynthSource};
 pub use pool::{render_pool, RenderPriority};
+pub use timing::CameraTiming;
 
 /// How to publish.
 #[derive(Debug, Clone)]
@@ -80,6 +84,9 @@ pub struct LiveStats {
     pub published: u64,
     /// Published flagged corrupt (no pose from the feed, or the render failed).
     pub corrupt: u64,
+    /// Of those, following a vehicle: its newest pose was too old (or unstamped, or
+    /// on another clock) to be the frame's exposure.
+    pub stale: u64,
     /// Published more than half a period after their deadline.
     pub late: u64,
     pub interrupted: bool,
@@ -89,6 +96,8 @@ pub struct LiveStats {
     /// Monotonic time of the first and last hand-out.
     pub first_ns: u64,
     pub last_ns: u64,
+    /// Following a vehicle: exposure -> sent, split into pose age and render.
+    pub timing: CameraTiming,
 }
 
 /// A vehicle pose with the time it held.
@@ -204,7 +213,8 @@ impl<'a> LiveSynth<'a> {
     /// A camera following a vehicle is exposed when it samples the vehicle's pose: it
     /// waits until one render time before the deadline, takes the newest pose, and the
     /// frame carries that pose's time as its capture time (what a real camera's
-    /// exposure stamp is); it is published as soon as it is rendered.
+    /// exposure stamp is); it is published as soon as it is rendered. A pose older
+    /// than a frame period is refused (the frame goes out corrupt, counted stale).
     fn frame(
         &mut self,
         mut meta: FrameMeta,
@@ -212,22 +222,39 @@ impl<'a> LiveSynth<'a> {
         stats: &mut LiveStats,
     ) -> anyhow::Result<Sent> {
         let size = (self.source.width(), self.source.height());
+        let period_ns = (1e9 / self.source.rate()) as u64;
+        let mut sampled_ns = 0;
         if self.vehicle.is_some() {
             clock::sleep_until_ns(deadline.saturating_sub(self.render_ns));
         }
         let pose = match self.source.next_pose() {
             Ok(p) => match &mut self.vehicle {
                 None => Ok(p),
-                Some((sub, newest)) => match newest_vehicle_pose(sub, newest) {
-                    Some((pose, t_ns)) => {
-                        meta.exposure_ns = Some(t_ns);
-                        deadline = 0;
-                        Ok(pose)
+                Some((sub, newest)) => {
+                    let newest = newest_vehicle_pose(sub, newest);
+                    sampled_ns = clock::monotonic_ns();
+                    let frame = meta.source_index;
+                    match newest {
+                        Some((pose, t_ns)) => {
+                            let max_age = timing::MAX_POSE_AGE_PERIODS * period_ns;
+                            match timing::check_pose_age(t_ns, sampled_ns, max_age) {
+                                Ok(_) => {
+                                    meta.exposure_ns = Some(t_ns);
+                                    deadline = 0;
+                                    Ok(pose)
+                                }
+                                Err(why) => {
+                                    stats.stale += 1;
+                                    Err(SynthError::VehiclePose {
+                                        frame,
+                                        why: why.to_string(),
+                                    })
+                                }
+                            }
+                        }
+                        None => Err(SynthError::NoPose { frame }),
                     }
-                    None => Err(SynthError::NoPose {
-                        frame: meta.source_index,
-                    }),
-                },
+                }
             },
             Err(e) => Err(e),
         };
@@ -242,7 +269,8 @@ impl<'a> LiveSynth<'a> {
         let truth = self.opts.publish_truth.then_some(pose);
         let (source, pool, render_ns) = (&mut self.source, &self.pool, &mut self.render_ns);
         let deadline = (deadline > 0).then_some(deadline);
-        self.outlet
+        let sent = self
+            .outlet
             .send(size, meta, deadline, truth.as_ref(), |buf| {
                 let t0 = clock::monotonic_ns();
                 // On the render pool: this thread sleeps until the frame is done.
@@ -257,7 +285,13 @@ impl<'a> LiveSynth<'a> {
                     (*render_ns * 7 + took) / 8
                 };
                 done.map(|_| ())
-            })
+            })?;
+        if let (Sent::Frame(_), Some(exposure)) = (sent, meta.exposure_ns) {
+            stats
+                .timing
+                .record(exposure, sampled_ns, clock::monotonic_ns());
+        }
+        Ok(sent)
     }
 }
 

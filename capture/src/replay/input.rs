@@ -152,6 +152,14 @@ impl Recorded {
         }
     }
 
+    /// Chunks skipped whole as damaged when loading (MCAP only).
+    pub fn damaged_chunks(&self) -> u64 {
+        match self {
+            Recorded::Dir(_) => 0,
+            Recorded::Mcap(r) => r.damaged_chunks,
+        }
+    }
+
     /// The frames of one pass, in order.
     pub fn pass(&self) -> anyhow::Result<Box<dyn Iterator<Item = PassFrame<'_>> + '_>> {
         Ok(match self {

@@ -16,8 +16,10 @@
 //! a frame with the frame's capture time, so they match exactly).
 //!
 //! Malformed messages (an image with a bad encoding or geometry, broken protobuf or
-//! JSON, a pose that is not one) are skipped, counted and named once at load; a
-//! damaged file structure (a recording cut short) ends every pass where it is.
+//! JSON, a pose that is not one) are skipped, counted and named once at load; so are
+//! damaged chunks (a chunk CRC that does not match: bit flips), whose frames are
+//! lost but not replayed wrong; a damaged file structure (a recording cut short, a
+//! corrupt length) ends every pass where it is.
 
 use std::path::{Path, PathBuf};
 
@@ -53,6 +55,8 @@ pub struct McapRecording {
     pub skipped: u64,
     /// Where the file structure broke, if it did (the frames after it are lost).
     pub damaged: Option<String>,
+    /// Chunks skipped whole as damaged (bad CRC, undecodable); their frames are lost.
+    pub damaged_chunks: u64,
 }
 
 /// What the scan keeps of a frame before pacing and truth are settled.
@@ -69,6 +73,7 @@ impl McapRecording {
         let mut refs: Vec<(u64, Pose)> = Vec::new();
         let mut skipped = 0u64;
         let mut damaged = None;
+        let mut damaged_chunks = 0u64;
         // The errors name the file and carry their cause in the message.
         let messages = read_mcap(path).map_err(|e| anyhow::anyhow!("{e}"))?;
         for item in messages {
@@ -85,17 +90,42 @@ impl McapRecording {
                     eprintln!("replay: skipping {e}");
                     skipped += 1;
                 }
+                Err(e) if e.goes_on() => {
+                    eprintln!("replay: {e}");
+                    damaged_chunks += 1;
+                }
                 Err(e) => {
                     let why = match &e {
                         McapSourceError::Mcap { source, .. } => source.to_string(),
                         McapSourceError::Io { source, .. } => source.to_string(),
+                        McapSourceError::Damaged { source, .. } => source.to_string(),
                         other => other.to_string(),
                     };
-                    eprintln!(
-                        "replay: {}: damaged after {} frames ({why}); replaying those",
-                        path.display(),
-                        scanned.len()
+                    let data_crc = matches!(
+                        &e,
+                        McapSourceError::Mcap {
+                            source: mcap::McapError::BadDataCrc { .. },
+                            ..
+                        }
                     );
+                    if data_crc {
+                        // At the end of the data section: every readable frame is in.
+                        eprintln!(
+                            "replay: {}: {why}: {}",
+                            path.display(),
+                            if damaged_chunks > 0 {
+                                "the damaged chunks above"
+                            } else {
+                                "bytes outside the checked chunks are damaged"
+                            }
+                        );
+                    } else {
+                        eprintln!(
+                            "replay: {}: damaged after {} frames ({why}); replaying those",
+                            path.display(),
+                            scanned.len()
+                        );
+                    }
                     damaged = Some(why);
                 }
             }
@@ -122,6 +152,7 @@ impl McapRecording {
             references: refs.len(),
             skipped,
             damaged,
+            damaged_chunks,
         })
     }
 
@@ -168,7 +199,7 @@ impl Iterator for McapPass<'_> {
                 }
                 Ok(McapItem::Pose(_)) => {}
                 // Reported when the recording was loaded.
-                Err(e) if e.is_message() => {}
+                Err(e) if e.goes_on() => {}
                 Err(_) => return None,
             }
         }

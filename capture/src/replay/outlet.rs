@@ -37,6 +37,8 @@ pub struct FrameOutlet {
     reference_notifier: EventNotifier,
     sequence: u64,
     reference_sequence: u64,
+    /// Largest frame the service takes, bytes (`services.max_frame_bytes`).
+    max_frame_bytes: usize,
     /// Names the publishing process in messages.
     who: &'static str,
 }
@@ -71,6 +73,7 @@ impl FrameOutlet {
             reference_notifier,
             sequence: 0,
             reference_sequence: 0,
+            max_frame_bytes: bus.limits().max_frame_bytes,
             who,
         })
     }
@@ -117,7 +120,10 @@ impl FrameOutlet {
     /// Loans `len` bytes, lets `fill` write the RGB8 pixels (`width` x `height`),
     /// waits for `deadline_ns` (absolute monotonic; `None`: now), stamps the capture
     /// time, publishes `truth` as reference at that time, then sends the frame and
-    /// notifies. A `fill` error publishes the frame flagged corrupt instead.
+    /// notifies. A `fill` error, or a frame larger than the frame service's
+    /// `max_frame_bytes` (one 1080p frame in a VGA set), publishes the frame flagged
+    /// corrupt instead: one bad frame is counted and passed, it does not end the
+    /// source (which the supervisor would restart at frame 0, for ever).
     pub fn send<E: std::fmt::Display>(
         &mut self,
         (width, height): (u32, u32),
@@ -126,29 +132,32 @@ impl FrameOutlet {
         truth: Option<&Pose>,
         fill: impl FnOnce(&mut [u8]) -> Result<(), E>,
     ) -> anyhow::Result<Sent> {
-        let len = width as usize * height as usize * 3;
-        let sample = self.publisher.loan_slice_uninit(len).map_err(|e| {
-            anyhow::anyhow!(
-                "loaning a {len}-byte frame: {e:?} (services.max_frame_bytes too small?)"
-            )
-        })?;
-        // Zero-initialised once, then written in place by the decoder or a copy.
-        let mut sample = sample.write_from_fn(|_| 0u8);
-        let filled = fill(sample.payload_mut());
+        let filled = match too_large(width, height, self.max_frame_bytes) {
+            Some(why) => Err(why),
+            None => {
+                let len = width as usize * height as usize * 3;
+                let sample = self
+                    .publisher
+                    .loan_slice_uninit(len)
+                    .map_err(|e| anyhow::anyhow!("loaning a {len}-byte frame: {e:?}"))?;
+                // Zero-initialised once, then written in place by the decoder or a copy.
+                let mut sample = sample.write_from_fn(|_| 0u8);
+                match fill(sample.payload_mut()) {
+                    Ok(()) => Ok(sample),
+                    Err(e) => Err(e.to_string()),
+                }
+            }
+        };
         let sequence = self.sequence;
         self.sequence += 1;
         let mut flags = if meta.looped { FRAME_FLAG_LOOPED } else { 0 };
-        let corrupt = match filled {
-            Ok(()) => false,
-            Err(e) => {
-                eprintln!(
-                    "{}: frame {} published empty, flagged corrupt: {e}",
-                    self.who, meta.source_index
-                );
-                flags |= FRAME_FLAG_CORRUPT;
-                true
-            }
-        };
+        if let Err(why) = &filled {
+            eprintln!(
+                "{}: frame {} published empty, flagged corrupt: {why}",
+                self.who, meta.source_index
+            );
+            flags |= FRAME_FLAG_CORRUPT;
+        }
         if let Some(d) = deadline_ns {
             clock::sleep_until_ns(d);
         }
@@ -169,8 +178,14 @@ impl FrameOutlet {
             flags,
             _reserved: 0,
         };
-        if corrupt {
-            drop(sample);
+        let corrupt = filled.is_err();
+        if let Ok(mut sample) = filled {
+            header.publish_ns = clock::monotonic_ns();
+            *sample.user_header_mut() = header;
+            sample
+                .send()
+                .map_err(|e| anyhow::anyhow!("sending frame {sequence}: {e:?}"))?;
+        } else {
             header.width = 0;
             header.height = 0;
             header.stride = 0;
@@ -182,12 +197,6 @@ impl FrameOutlet {
             header.publish_ns = clock::monotonic_ns();
             *empty.user_header_mut() = header;
             empty
-                .send()
-                .map_err(|e| anyhow::anyhow!("sending frame {sequence}: {e:?}"))?;
-        } else {
-            header.publish_ns = clock::monotonic_ns();
-            *sample.user_header_mut() = header;
-            sample
                 .send()
                 .map_err(|e| anyhow::anyhow!("sending frame {sequence}: {e:?}"))?;
         }
@@ -230,5 +239,33 @@ impl FrameOutlet {
     /// Frames handed out so far (corrupt ones included).
     pub fn sequence(&self) -> u64 {
         self.sequence
+    }
+}
+
+/// Why a `width` x `height` RGB8 frame does not fit a frame service of `max_bytes`
+/// a sample, or `None` when it does.
+fn too_large(width: u32, height: u32, max_bytes: usize) -> Option<String> {
+    let bytes = u64::from(width)
+        .saturating_mul(u64::from(height))
+        .saturating_mul(3);
+    (bytes > max_bytes as u64).then(|| {
+        format!(
+            "a {width}x{height} RGB8 frame needs {bytes} bytes, the frame service holds \
+             {max_bytes} (services.max_frame_bytes)"
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::too_large;
+
+    #[test]
+    fn a_frame_larger_than_the_service_is_named_with_both_sizes() {
+        assert_eq!(too_large(640, 480, 640 * 480 * 3), None);
+        let why = too_large(1920, 1080, 640 * 480 * 3).unwrap();
+        assert!(why.contains("1920x1080") && why.contains("6220800") && why.contains("921600"));
+        // No overflow on absurd sizes.
+        assert!(too_large(u32::MAX, u32::MAX, usize::MAX >> 1).is_some());
     }
 }

@@ -126,9 +126,10 @@ pub enum EstimateDelay {
 pub enum ReferencePolicy {
     /// Never: vision alone, from the first frame.
     Never,
-    /// What the thesis took from Vicon: while searching or acquiring and when the
-    /// target is lost (hold, climb). The controller ignores references while vision
-    /// steers anyway; withholding them then keeps the log honest about what steered.
+    /// What the thesis took from Vicon: while searching or acquiring, when the
+    /// target is lost (hold, climb) and between vision poses that stopped coming
+    /// (`Controller::takes_reference`). The controller ignores the others anyway;
+    /// withholding them keeps the log honest about what steered.
     SearchAndLost,
     /// At every reference tick.
     Always,

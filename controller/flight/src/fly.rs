@@ -63,17 +63,12 @@ fn ns_of_ms(ms: f64) -> u64 {
     (ms * 1e6).round().max(0.0) as u64
 }
 
-/// Whether the reference policy gives the controller a reference in `mode`.
-fn reference_wanted(policy: ReferencePolicy, mode: Mode) -> bool {
+/// Whether the reference policy gives the controller the reference at `now`.
+fn reference_wanted(policy: ReferencePolicy, ctl: &Controller, now: u64) -> bool {
     match policy {
         ReferencePolicy::Never => false,
         ReferencePolicy::Always => true,
-        ReferencePolicy::SearchAndLost => {
-            matches!(
-                mode,
-                Mode::Search | Mode::Acquire | Mode::Hold | Mode::Climb
-            )
-        }
+        ReferencePolicy::SearchAndLost => ctl.takes_reference(now),
     }
 }
 
@@ -176,7 +171,7 @@ pub fn fly(
         }
         // 3. Reference and carrier report.
         if references.due(now) {
-            if reference_wanted(cfg.reference, ctl.mode()) {
+            if reference_wanted(cfg.reference, &ctl, now) {
                 let truth = pose_of(&world);
                 let n = Vector3::from_fn(|_, _| {
                     cfg.reference_noise_m * noise.sample::<f64, _>(StandardNormal)

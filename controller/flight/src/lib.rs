@@ -13,6 +13,7 @@
 //! - [`log`]: the flight's record (frames, controller steps, touchdown).
 //! - [`summary`]: figures of merit against truth, and their text table.
 //! - [`write`]: the log as CSV.
+//! - [`mcap_log`]: the log as MCAP, topics for Foxglove's plot and 3D panels.
 //! - [`plot`]: per-axis time plots like the thesis's figures 5-3, 5-5 and 5-9.
 //! - [`sweep`]: many seeds of one flight, per-seed summaries and their aggregate.
 
@@ -21,6 +22,7 @@ pub mod clock;
 pub mod config;
 pub mod fly;
 pub mod log;
+pub mod mcap_log;
 pub mod plot;
 pub mod summary;
 pub mod sweep;
@@ -30,7 +32,8 @@ pub mod write;
 pub use config::{ConfigError, EstimateDelay, FlightConfig, ReferencePolicy, ScenarioKind};
 pub use fly::{fly, FlightError, Progress};
 pub use log::{FlightLog, FrameRow, StepRow, TouchdownRecord};
+pub use mcap_log::{write_mcap, McapCounts, McapLogError};
 pub use plot::plot_flight;
 pub use summary::{Summary, SummaryOptions};
-pub use sweep::{sweep, Aggregate, SweepProgress, SweepReport};
+pub use sweep::{sweep, sweep_with_logs, Aggregate, SweepProgress, SweepReport};
 pub use write::write_csv;

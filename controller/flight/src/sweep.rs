@@ -4,6 +4,7 @@
 
 use crate::config::FlightConfig;
 use crate::fly::{fly, FlightError, Progress};
+use crate::log::FlightLog;
 use crate::summary::{Summary, SummaryOptions};
 use std::fmt::{self, Write as _};
 
@@ -85,8 +86,19 @@ impl Aggregate {
 pub fn sweep(
     base: &FlightConfig,
     seeds: &[u64],
-    mut progress: impl FnMut(&SweepProgress),
+    progress: impl FnMut(&SweepProgress),
 ) -> Result<SweepReport, FlightError> {
+    sweep_with_logs(base, seeds, progress, |_| Ok::<(), FlightError>(()))
+}
+
+/// [`sweep`], handing each flight's log to `on_log` before it is dropped (to write
+/// it): a sweep keeps only the summaries, so its memory does not grow with the seeds.
+pub fn sweep_with_logs<E: From<FlightError>>(
+    base: &FlightConfig,
+    seeds: &[u64],
+    mut progress: impl FnMut(&SweepProgress),
+    mut on_log: impl FnMut(&FlightLog) -> Result<(), E>,
+) -> Result<SweepReport, E> {
     let opts = SummaryOptions::for_scenario(base.scenario);
     let mut summaries = Vec::with_capacity(seeds.len());
     for (index, &seed) in seeds.iter().enumerate() {
@@ -100,6 +112,7 @@ pub fn sweep(
             })
         })?;
         summaries.push(Summary::from_log(&log, opts));
+        on_log(&log)?;
     }
     let aggregate = Aggregate::of(&summaries);
     Ok(SweepReport {

@@ -4,8 +4,8 @@
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use flight::{
-    fly, plot_flight, sweep, write_csv, EstimateDelay, FlightConfig, ScenarioKind, Summary,
-    SummaryOptions,
+    fly, plot_flight, sweep_with_logs, write_csv, write_mcap, EstimateDelay, FlightConfig,
+    ScenarioKind, Summary, SummaryOptions,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -34,8 +34,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// One flight: writes DIR/frames.csv, steps.csv, touchdown.csv, summary.txt and
-    /// DIR/plots/flight.{png,svg}, and prints the summary.
+    /// One flight: writes DIR/frames.csv, steps.csv, touchdown.csv, DIR/flight.mcap
+    /// (Foxglove: /truth, /pose, /pose/stats, /controller, /touchdown on the simulated
+    /// clock), summary.txt and DIR/plots/flight.{png,svg}, and prints the summary.
     Run {
         #[command(flatten)]
         flight: FlightArgs,
@@ -55,6 +56,9 @@ enum Command {
         seeds: u64,
         #[arg(long, default_value = "flight-sweep")]
         out: PathBuf,
+        /// Also write each seed's log as DIR/seed-N/flight.mcap.
+        #[arg(long)]
+        mcap: bool,
     },
 }
 
@@ -130,28 +134,36 @@ fn run(flight: &FlightArgs, seed: u64, out: &std::path::Path) -> anyhow::Result<
     pb.finish_and_clear();
     let summary = Summary::from_log(&log, SummaryOptions::for_scenario(cfg.scenario));
     write_csv(&log, out)?;
+    let (mcap, _) = write_mcap(&log, out)?;
     let plots = plot_flight(&log, &out.join("plots"))?;
     let text = summary.to_string();
     std::fs::write(out.join("summary.txt"), &text)
         .with_context(|| format!("cannot write {}", out.display()))?;
     print!("{text}");
     println!(
-        "wrote {}/{{frames,steps,touchdown}}.csv, summary.txt, {}",
+        "wrote {}/{{frames,steps,touchdown}}.csv, summary.txt, {}, {}",
         out.display(),
+        mcap.display(),
         plots[0].display()
     );
     Ok(())
 }
 
-fn sweep_cmd(flight: &FlightArgs, seeds: u64, out: &PathBuf) -> anyhow::Result<()> {
+fn sweep_cmd(flight: &FlightArgs, seeds: u64, out: &PathBuf, mcap: bool) -> anyhow::Result<()> {
     anyhow::ensure!((1..=10_000).contains(&seeds), "--seeds must be 1 to 10000");
     let cfg = flight.config()?;
     let seeds: Vec<u64> = (1..=seeds).collect();
     let pb = bar(seeds.len() as u64, "flights");
     let started = std::time::Instant::now();
-    let report = sweep(&cfg, &seeds, |p| {
+    let progress = |p: &flight::SweepProgress| {
         pb.set_position(p.index as u64);
         pb.set_message(format!("seed {} t {:.1} s", p.seed, p.flight.t_s));
+    };
+    let report = sweep_with_logs(&cfg, &seeds, progress, |log| -> anyhow::Result<()> {
+        if mcap {
+            write_mcap(log, &out.join(format!("seed-{}", log.config.seed)))?;
+        }
+        Ok(())
     })?;
     pb.finish_and_clear();
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -169,7 +181,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Run { flight, seed, out } => run(flight, *seed, out),
-        Command::Sweep { flight, seeds, out } => sweep_cmd(flight, *seeds, out),
+        Command::Sweep {
+            flight,
+            seeds,
+            out,
+            mcap,
+        } => sweep_cmd(flight, *seeds, out, *mcap),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -79,20 +79,17 @@ pub fn run(
         bus.names().frames
     );
     loop {
-        let woke = waitset
-            .wait_and_process_once(|id| {
-                if id.has_event_from(&guard) {
-                    // Consume the notifications (frames sent, sources arriving or
-                    // leaving); the receive below also connects to a new source.
-                    let _ = frame_listener.try_wait(|_| {});
-                }
-                CallbackProgression::Continue
-            })
-            .map_err(|e| anyhow::anyhow!("waiting for frames: {e:?}"))?;
-        if matches!(
-            woke,
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-        ) {
+        // Stray signals (SIGCONT, SIGURG) are waited through: only SIGINT/SIGTERM stop.
+        let woke = shm_config::wake::wait_and_process_once(&waitset, |id| {
+            if id.has_event_from(&guard) {
+                // Consume the notifications (frames sent, sources arriving or
+                // leaving); the receive below also connects to a new source.
+                let _ = frame_listener.try_wait(|_| {});
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(|e| anyhow::anyhow!("waiting for frames: {e:?}"))?;
+        if matches!(woke, WaitSetRunResult::TerminationRequest) {
             break;
         }
         // Frames that arrived while the previous one was being processed are here
