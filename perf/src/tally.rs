@@ -78,8 +78,11 @@ pub struct Tally {
 }
 
 impl Tally {
-    /// `budget_ns`: capture->pose latency above which a pose counts as over budget (0:
-    /// no budget); `tolerance_ns`: reference pairing tolerance (see [`Accuracy::new`]).
+    /// `budget_ns`: the ground station's latency (frame sent on the frame service ->
+    /// pose sent) above which a pose counts as over budget, 0: no budget. Not from the
+    /// exposure: the camera's own latency (a render, a readout) is not the ground
+    /// station's to keep. `tolerance_ns`: reference pairing tolerance (see
+    /// [`Accuracy::new`]).
     pub fn new(budget_ns: u64, tolerance_ns: u64) -> Self {
         Self {
             budget_ns,
@@ -111,8 +114,8 @@ impl Tally {
         if self.poses.received > 1 {
             c.poses_lost += poses_lost(skipped, p.frames_dropped);
         }
-        let total = spans[Stage::CaptureToPose.index()].1;
-        if self.budget_ns > 0 && total.is_some_and(|t| t > self.budget_ns) {
+        let own = crate::stage::span_ns(p.frame_publish_ns, p.publish_ns);
+        if self.budget_ns > 0 && own.is_some_and(|t| t > self.budget_ns) {
             c.over_budget += 1;
         }
         self.accuracy.add_pose(*p);
@@ -237,6 +240,29 @@ mod tests {
             frames_dropped: dropped,
             ..Default::default()
         }
+    }
+
+    /// The budget is the ground station's: a frame the camera took 50 ms to deliver
+    /// but the estimator turned into a pose 0.5 ms after it was sent is within a 1 ms
+    /// budget; one that took 1.1 ms from being sent is over.
+    #[test]
+    fn the_budget_starts_when_the_frame_is_sent_not_at_its_exposure() {
+        let mut t = Tally::new(1_000_000, 0);
+        let t0 = 1_000_000_000;
+        let late_camera = PoseMsg {
+            frame_sequence: 0,
+            capture_ns: t0,
+            frame_publish_ns: t0 + 50_000_000,
+            receive_ns: t0 + 50_050_000,
+            estimate_start_ns: t0 + 50_060_000,
+            estimate_end_ns: t0 + 50_450_000,
+            publish_ns: t0 + 50_500_000,
+            ..Default::default()
+        };
+        t.on_pose(&late_camera, t0 + 50_600_000);
+        assert_eq!(t.counts.over_budget, 0);
+        t.on_pose(&pose(1, t0 + 100_000_000, true, 0), t0 + 101_400_000);
+        assert_eq!(t.counts.over_budget, 1);
     }
 
     #[test]

@@ -272,6 +272,8 @@ impl Default for EstimatorConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Budgets {
+    /// The ground station's share: frame sent on the frame service -> pose sent (the
+    /// camera's exposure-to-delivery time is the camera's, reported apart).
     pub capture_to_pose_ns: u64,
     pub estimate_ns: u64,
 }
