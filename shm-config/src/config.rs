@@ -444,6 +444,22 @@ impl SystemConfig {
             {
                 return Err(bad_fps(*f));
             }
+            // Back-to-back publishing has no rate: a rate beside it would be ignored.
+            SourceConfig::Replay {
+                fps: Some(_),
+                as_fast_as_possible: true,
+                ..
+            }
+            | SourceConfig::Mcap {
+                fps: Some(_),
+                as_fast_as_possible: true,
+                ..
+            } => {
+                return Err(bad(
+                    "source.fps",
+                    "cannot be set with as_fast_as_possible (frames go back-to-back)".into(),
+                ));
+            }
             SourceConfig::Synth {
                 scenario,
                 fps,

@@ -228,4 +228,17 @@ fn mcap_source_defaults() {
     );
     let e = err_of("[source]\nkind = \"mcap\"\nfile = \"a.mcap\"\nfps = -2.0\n");
     assert!(e.contains("source.fps"), "{e}");
+    // A rate beside back-to-back publishing would be silently ignored: refused.
+    for kind in [
+        "kind = \"mcap\"\nfile = \"a.mcap\"",
+        "kind = \"replay\"\ndir = \"d\"",
+    ] {
+        let e = err_of(&format!(
+            "[source]\n{kind}\nfps = 30.0\nas_fast_as_possible = true\n"
+        ));
+        assert!(
+            e.contains("source.fps") && e.contains("as_fast_as_possible"),
+            "{e}"
+        );
+    }
 }
