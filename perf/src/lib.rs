@@ -10,5 +10,6 @@ pub mod monitor; // `perf monitor`: live subscription to poses, frames, referenc
 pub mod plot; // the percentile-distribution plot, PNG and SVG
 pub mod rates; // message and drop counts from sequence numbers
 pub mod report; // `perf report`: interval log -> plots, .hgrm tables, summary
+pub mod silence; // one warning when nothing at all arrives on the prefix
 pub mod stage; // the pipeline's stages and their latency from a pose's stamps
 pub mod tally; // the monitor's per-interval and whole-run tallies

@@ -122,6 +122,7 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
     let tty = std::io::stdout().is_terminal();
     let start = Instant::now();
     let mut last_roll = start;
+    let mut silence = crate::silence::SilenceWatch::default();
     let mut tally = Tally::new(opts.budget_ns, opts.reference_tolerance_ns);
     let mut failure: Option<anyhow::Error> = None;
     let mut receive_errors = 0u64;
@@ -155,9 +156,17 @@ pub fn run(opts: &MonitorOptions) -> Result<IntervalSummary> {
             if last_roll.elapsed() >= opts.period || done {
                 let seconds = last_roll.elapsed().as_secs_f64();
                 last_roll = Instant::now();
-                match tally.roll(start.elapsed().as_secs_f64(), seconds, log.as_mut()) {
-                    Ok(s) if opts.live => show(&s, tty, &opts.prefix),
-                    Ok(_) => {}
+                let elapsed = start.elapsed().as_secs_f64();
+                match tally.roll(elapsed, seconds, log.as_mut()) {
+                    Ok(s) => {
+                        let heard = s.counts.frames + s.counts.poses;
+                        if let Some(w) = silence.observe(elapsed, heard, opts.prefix.as_str()) {
+                            eprintln!("{w}");
+                        }
+                        if opts.live {
+                            show(&s, tty, &opts.prefix);
+                        }
+                    }
                     Err(e) => {
                         failure = Some(e.into());
                         return CallbackProgression::Stop;
