@@ -444,7 +444,6 @@ impl SystemConfig {
             {
                 return Err(bad_fps(*f));
             }
-            // Back-to-back publishing has no rate: a rate beside it would be ignored.
             SourceConfig::Replay {
                 fps: Some(_),
                 as_fast_as_possible: true,
@@ -457,7 +456,7 @@ impl SystemConfig {
             } => {
                 return Err(bad(
                     "source.fps",
-                    "cannot be set with as_fast_as_possible (frames go back-to-back)".into(),
+                    "cannot be set with as_fast_as_possible (no rate: back-to-back)".into(),
                 ));
             }
             SourceConfig::Synth {
