@@ -4,6 +4,7 @@
 
 pub mod fidelity;
 pub mod likeness;
+pub mod scoring;
 
 use estimator::{Camera, Grating, Pose, RgbImage, Target};
 use nalgebra::{Point2, Vector3};

@@ -10,7 +10,10 @@
 
 pub mod balance;
 pub mod blob;
+pub mod chroma;
 pub mod layout;
+pub mod luma;
+pub mod siting;
 
 use crate::camera::Camera;
 use crate::estimate::Reason;
@@ -18,8 +21,10 @@ use crate::image::RgbImage;
 use crate::pnp::PnpFit;
 use crate::target::Target;
 use blob::{Balance, Blob, BlobOptions, BlobScanner};
+use chroma::ChromaResolution;
 use layout::{LayoutOptions, Search};
 use nalgebra::Point2;
+use siting::ChromaSiting;
 
 /// The five lights of one frame, A..E.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,6 +45,9 @@ pub struct LightSet {
     /// The light (0..5 = A..E) the image border cuts, if one does: it was labelled
     /// from where the other four put it, but its centroid is not a measurement.
     pub cut: Option<usize>,
+    /// Whether the frame's chroma was full or reduced ([`chroma`]): reduced, the
+    /// centroids are the lights' luma centroids.
+    pub chroma: ChromaResolution,
 }
 
 /// All thresholds of the light stage.
@@ -70,8 +78,12 @@ impl Default for LightOptions {
 pub struct LightFinder {
     pub options: LightOptions,
     scanner: BlobScanner,
-    /// The blobs of the last frame (for diagnostics and tests).
+    /// The blobs of the last frame (for diagnostics and tests), chroma siting taken off.
     blobs: Vec<Blob>,
+    /// Where this camera's chroma sits, learnt from the lights of earlier frames.
+    siting: ChromaSiting,
+    /// The blobs' redness centroids, as measured (before luma or siting).
+    redness: Vec<Point2<f64>>,
 }
 
 impl LightFinder {
@@ -87,6 +99,48 @@ impl LightFinder {
         &self.blobs
     }
 
+    /// The chroma siting learnt so far (see [`siting`]).
+    pub fn siting(&self) -> &ChromaSiting {
+        &self.siting
+    }
+
+    /// On a reduced-chroma frame, every blob is placed by its luma centroid, started
+    /// from its redness centroid with the learnt siting taken off; where the luma disc
+    /// does not fit (a light at the image border), the corrected redness centroid stays.
+    fn place_by_luma(&mut self, image: &RgbImage, balance: &Balance) {
+        let offset = self.siting.offset();
+        self.redness.clear();
+        for b in &mut self.blobs {
+            self.redness.push(b.centre);
+            b.centre -= offset;
+            if !b.at_border {
+                if let Some(c) = luma::centroid(image, b.centre, b.area, red_gate(balance, b)) {
+                    b.centre = c;
+                }
+            }
+        }
+    }
+
+    /// The matched lights' redness-minus-luma differences teach the siting (not the
+    /// other blobs: a red object on the floor is no light).
+    fn learn_siting(
+        &mut self,
+        image: &RgbImage,
+        balance: &Balance,
+        index: &[usize; 5],
+        cut: Option<usize>,
+    ) {
+        for (k, &i) in index.iter().enumerate() {
+            let b = &self.blobs[i];
+            if cut == Some(k) || b.at_border {
+                continue;
+            }
+            if let Some(l) = luma::centroid(image, b.centre, b.area, red_gate(balance, b)) {
+                self.siting.add(self.redness[i] - l);
+            }
+        }
+    }
+
     /// Finds, labels and measures the five lights of a frame.
     pub fn find(
         &mut self,
@@ -97,12 +151,15 @@ impl LightFinder {
         let opt = self.options;
         let balance = Balance::of_frame(image);
         self.blobs = self.scanner.scan(image, &balance, &opt.blob);
-        let blobs = &self.blobs;
-        let any_cut = blobs.iter().any(|b| b.at_border);
-        if blobs.len() < 5 {
+        let chroma = ChromaResolution::of_frame(image);
+        if chroma == ChromaResolution::Reduced {
+            self.place_by_luma(image, &balance);
+        }
+        let any_cut = self.blobs.iter().any(|b| b.at_border);
+        if self.blobs.len() < 5 {
             let no_picture =
                 balance.mean_level < opt.dark_level || balance.spread < opt.flat_spread;
-            return Err(if no_picture && blobs.is_empty() {
+            return Err(if no_picture && self.blobs.is_empty() {
                 Reason::NoPicture
             } else if any_cut {
                 Reason::OutOfView
@@ -110,23 +167,37 @@ impl LightFinder {
                 Reason::TooFewLights
             });
         }
-        match layout::search(blobs, camera, target, &opt.layout) {
+        let found = layout::search(&self.blobs, camera, target, &opt.layout);
+        match found {
             Search::Found(m) => {
-                let set = m.index.map(|i| &blobs[i]);
+                if chroma == ChromaResolution::Reduced {
+                    self.learn_siting(image, &balance, &m.index, m.cut);
+                }
+                let set = m.index.map(|i| &self.blobs[i]);
                 Ok(LightSet {
                     pixels: set.map(|b| b.centre),
                     areas: set.map(|b| b.area),
                     contrast: set.map(|b| b.contrast),
                     a_residual_px: m.a_residual_px,
-                    candidates: blobs.len(),
+                    candidates: self.blobs.len(),
                     fit: m.fit,
                     cut: m.cut,
+                    chroma,
                 })
             }
             Search::Ambiguous => Err(Reason::AmbiguousLights),
             Search::None if any_cut => Err(Reason::OutOfView),
             Search::None => Err(Reason::NoLayoutMatch),
         }
+    }
+}
+
+/// The pixels that may weigh in a light's luma centroid: red at 3 % of the
+/// light's own contrast.
+fn red_gate<'a>(balance: &'a Balance, blob: &Blob) -> luma::RedGate<'a> {
+    luma::RedGate {
+        balance,
+        min_redness: (0.03 * blob.contrast) as i32,
     }
 }
 
