@@ -5,7 +5,9 @@
 //! schema is the protobuf FileDescriptorSet of Foxglove's published `RawImage.proto`,
 //! built here field by field with prost-types. Poses are `foxglove.PoseInFrame` in JSON
 //! with Foxglove's JSON schema: small, readable with any tool, and plotted directly.
-//! The reader also accepts JSON RawImages (base64 data) written by other tools.
+//! The reader also accepts JSON RawImages (base64 data) written by other tools, and
+//! `foxglove.CompressedImage` (JPEG or PNG; protobuf or JSON), what a camera driver
+//! that passes MJPG through records.
 
 use prost::Message as _;
 use prost_types::field_descriptor_proto::{Label, Type};
@@ -14,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 pub const RAW_IMAGE: &str = "foxglove.RawImage";
 pub const POSE_IN_FRAME: &str = "foxglove.PoseInFrame";
+pub const COMPRESSED_IMAGE: &str = "foxglove.CompressedImage";
 
 /// `foxglove.RawImage` (field numbers of Foxglove's RawImage.proto).
 #[derive(Clone, PartialEq, prost::Message)]
@@ -32,6 +35,20 @@ pub struct RawImage {
     pub step: u32,
     #[prost(bytes = "vec", tag = "6")]
     pub data: Vec<u8>,
+}
+
+/// `foxglove.CompressedImage` (field numbers of Foxglove's CompressedImage.proto):
+/// `format` is `jpeg`, `png`, `webp` or `avif`; replay reads the first two.
+#[derive(Clone, PartialEq, prost::Message)]
+pub struct CompressedImage {
+    #[prost(message, optional, tag = "1")]
+    pub timestamp: Option<prost_types::Timestamp>,
+    #[prost(string, tag = "4")]
+    pub frame_id: String,
+    #[prost(bytes = "vec", tag = "2")]
+    pub data: Vec<u8>,
+    #[prost(string, tag = "3")]
+    pub format: String,
 }
 
 /// Protobuf field number of `RawImage.data`.
@@ -241,6 +258,16 @@ pub struct JsonRawImage {
     pub height: u32,
     pub encoding: String,
     pub step: u32,
+    pub data: String,
+}
+
+/// `foxglove.CompressedImage` in JSON: the data base64-encoded.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct JsonCompressedImage {
+    pub timestamp: Time,
+    #[serde(default)]
+    pub frame_id: String,
+    pub format: String,
     pub data: String,
 }
 

@@ -6,7 +6,8 @@
 //! zstd) and its CRC checked before its messages are read; a damaged chunk is
 //! skipped, reported, and the reading goes on.
 //! Every channel whose schema is `foxglove.RawImage` is an image channel, protobuf (as
-//! `record` writes) or JSON with base64 data (as other tools write); every channel
+//! `record` writes) or JSON with base64 data (as other tools write), and so is every
+//! `foxglove.CompressedImage` channel (JPEG or PNG, [`compressed`]); every channel
 //! whose schema is `foxglove.PoseInFrame` in JSON is a pose channel (`record` writes
 //! the estimator's poses on `/pose` and the references on `/reference`).
 //!
@@ -17,7 +18,8 @@
 //! beside the MCAP log times.
 
 use crate::foxglove::{
-    timestamp_ns, JsonRawImage, PoseInFrame, RawImage, POSE_IN_FRAME, RAW_IMAGE,
+    timestamp_ns, CompressedImage, JsonCompressedImage, JsonRawImage, PoseInFrame, RawImage,
+    COMPRESSED_IMAGE, POSE_IN_FRAME, RAW_IMAGE,
 };
 use base64::Engine as _;
 use mcap::records::Record;
@@ -28,7 +30,9 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+pub mod compressed;
 mod records;
+use compressed::Compression;
 pub use records::{RecordError, Records, MAX_RECORD_BYTES};
 
 /// One frame of a recording, converted.
@@ -46,16 +50,20 @@ pub struct McapFrame {
 /// were checked when it was read.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct McapImage {
+    /// The channel it came on, and its sequence number there (for error messages).
+    pub topic: Arc<str>,
+    pub sequence: u32,
     /// The image's own timestamp (its capture time), ns; 0 when it has none.
     pub t_ns: u64,
     /// When the recorder logged it (MCAP `log_time`), ns.
     pub log_ns: u64,
     pub width: u32,
     pub height: u32,
-    /// `rgb8`, `bgr8`, `mono8` (or the OpenCV spellings `8UC3`, `8UC1`); others are
+    /// `rgb8`, `bgr8`, `mono8` (or the OpenCV spellings `8UC3`, `8UC1`), or `jpeg`,
+    /// `png` for a compressed image (its size read from its header); others are
     /// refused by [`McapImage::check`].
     pub encoding: String,
-    /// Bytes from one row to the next in `pixels`.
+    /// Bytes from one row to the next in `pixels` (0 for a compressed image).
     pub step: u32,
     pub pixels: Vec<u8>,
 }
@@ -68,6 +76,15 @@ impl McapImage {
 
     /// Checks the encoding and that the pixels cover the geometry.
     pub fn check(&self) -> Result<(), String> {
+        if let Some(c) = Compression::of_encoding(&self.encoding) {
+            return match c.dimensions(&self.pixels)? {
+                (w, h) if (w, h) == (self.width, self.height) => Ok(()),
+                (w, h) => Err(format!(
+                    "{w}x{h} picture in a {}x{} image",
+                    self.width, self.height
+                )),
+            };
+        }
         geometry(
             &self.pixels,
             self.width,
@@ -81,7 +98,17 @@ impl McapImage {
     /// Writes the frame as packed RGB8 into `out` ([`Self::rgb_len`] bytes).
     pub fn write_rgb(&self, out: &mut [u8]) -> Result<(), String> {
         let enc = self.encoding.as_str();
+        if let Some(c) = Compression::of_encoding(enc) {
+            return c.decode_into(&self.pixels, self.width, self.height, out);
+        }
         write_packed_rgb(&self.pixels, self.width, self.height, self.step, enc, out)
+    }
+
+    /// The frame as packed RGB8.
+    pub fn to_rgb(&self) -> Result<Vec<u8>, String> {
+        let mut out = vec![0u8; self.rgb_len()];
+        self.write_rgb(&mut out)?;
+        Ok(out)
     }
 }
 
@@ -172,6 +199,8 @@ impl McapSourceError {
 enum ChannelKind {
     ProtobufImage,
     JsonImage,
+    ProtobufCompressed,
+    JsonCompressed,
     JsonPose,
 }
 
@@ -289,6 +318,10 @@ fn channel_kind(schema: Option<&(String, String)>, encoding: &str) -> Option<Cha
             Some(ChannelKind::ProtobufImage)
         }
         (Some((name, _)), "json") if name == RAW_IMAGE => Some(ChannelKind::JsonImage),
+        (Some((name, _)), "protobuf") if name == COMPRESSED_IMAGE => {
+            Some(ChannelKind::ProtobufCompressed)
+        }
+        (Some((name, _)), "json") if name == COMPRESSED_IMAGE => Some(ChannelKind::JsonCompressed),
         (Some((name, _)), "json") if name == POSE_IN_FRAME => Some(ChannelKind::JsonPose),
         _ => None,
     }
@@ -313,7 +346,10 @@ fn message(
                 why,
             }),
         image => decode_image(data, image, header.log_time)
-            .map(McapItem::Image)
+            .map(|mut img| {
+                (img.topic, img.sequence) = (topic.clone(), sequence);
+                McapItem::Image(img)
+            })
             .map_err(|why| McapSourceError::BadImage {
                 path,
                 topic: topic_s,
@@ -335,9 +371,7 @@ impl Iterator for McapFrames {
         loop {
             match self.inner.next()? {
                 Ok(McapItem::Image(img)) => {
-                    let rgb =
-                        to_packed_rgb(&img.pixels, img.width, img.height, img.step, &img.encoding);
-                    return Some(match rgb {
+                    return Some(match img.to_rgb() {
                         Ok(rgb) => Ok(McapFrame {
                             t_ns: img.t_ns,
                             width: img.width,
@@ -346,8 +380,8 @@ impl Iterator for McapFrames {
                         }),
                         Err(why) => Err(McapSourceError::BadImage {
                             path: self.inner.path.clone(),
-                            topic: String::new(),
-                            sequence: 0,
+                            topic: img.topic.to_string(),
+                            sequence: img.sequence,
                             why,
                         }),
                     });
@@ -359,8 +393,43 @@ impl Iterator for McapFrames {
     }
 }
 
+/// One compressed image message: its picture kept as it is, its size from its header.
+fn decode_compressed(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage, String> {
+    let (t_ns, format, pixels) = if kind == ChannelKind::JsonCompressed {
+        let m: JsonCompressedImage =
+            serde_json::from_slice(data).map_err(|e| format!("bad JSON: {e}"))?;
+        let px = base64::engine::general_purpose::STANDARD
+            .decode(m.data.as_bytes())
+            .map_err(|e| format!("bad base64 data: {e}"))?;
+        (m.timestamp.ns(), m.format, px)
+    } else {
+        let m = CompressedImage::decode(data).map_err(|e| format!("bad protobuf: {e}"))?;
+        let t = m.timestamp.as_ref().map(timestamp_ns).unwrap_or(0);
+        (t, m.format, m.data)
+    };
+    let compression = Compression::of_format(&format)?;
+    let (width, height) = compression.dimensions(&pixels)?;
+    Ok(McapImage {
+        topic: Arc::from(""),
+        sequence: 0,
+        t_ns,
+        log_ns,
+        width,
+        height,
+        encoding: compression.encoding().into(),
+        step: 0,
+        pixels,
+    })
+}
+
 /// One image message, still in its recorded encoding, checked.
 fn decode_image(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage, String> {
+    if matches!(
+        kind,
+        ChannelKind::ProtobufCompressed | ChannelKind::JsonCompressed
+    ) {
+        return decode_compressed(data, kind, log_ns);
+    }
     let (t_ns, width, height, encoding, step, pixels) = match kind {
         ChannelKind::JsonImage => {
             let m: JsonRawImage =
@@ -377,6 +446,8 @@ fn decode_image(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage
         }
     };
     let image = McapImage {
+        topic: Arc::from(""),
+        sequence: 0,
         t_ns,
         log_ns,
         width,

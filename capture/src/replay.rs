@@ -1,8 +1,8 @@
 //! Recorded frames replayed onto the frame service, as a camera would deliver them.
 //!
 //! Two inputs ([`ReplayInput`]): a directory of PNG frames with its truth.csv (the
-//! layout of `shared/samples`), or an MCAP file with `foxglove.RawImage` frames and
-//! `/reference` truth (what `record` and `synth record --mcap` write; see [`mcap`]).
+//! layout of `shared/samples`), or an MCAP file with `foxglove.RawImage` (or
+//! `foxglove.CompressedImage`, JPEG or PNG) frames and `/reference` truth (what `record` and `synth record --mcap` write; see [`mcap`]).
 //!
 //! Paced mode hands frames out at the recorded rate (truth.csv `t_ns`, the MCAP
 //! images' capture stamps) or a fixed `fps`, on absolute monotonic deadlines (no

@@ -15,7 +15,8 @@ use shm_config::{Bus, Prefix, SourceConfig, SystemConfig};
 /// reference service. A recording is a directory (DIR/frames/*.png + optional
 /// DIR/truth.csv, as `synth record --out` writes) or an MCAP file
 /// (foxglove.RawImage frames + /reference truth, as `record` and
-/// `synth record --mcap` write).
+/// `synth record --mcap` write; or foxglove.CompressedImage JPEG/PNG frames, as a
+/// driver passing MJPG through records them, decoded as the camera process would).
 #[derive(Parser)]
 #[command(
     name = "replay",

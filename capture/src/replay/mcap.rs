@@ -1,5 +1,6 @@
-//! An MCAP recording as a replay input: its `foxglove.RawImage` frames, their
-//! times, and the truth on its `/reference` channel.
+//! An MCAP recording as a replay input: its `foxglove.RawImage` or
+//! `foxglove.CompressedImage` frames, their times, and the truth on its `/reference`
+//! channel.
 //!
 //! The file is scanned once at load (one decompression pass, nothing kept but the
 //! frame times and the reference poses), so setup errors show before the first
@@ -132,7 +133,7 @@ impl McapRecording {
         }
         if scanned.is_empty() {
             anyhow::bail!(
-                "{}: no readable foxglove.RawImage frame (rgb8, bgr8 or mono8)",
+                "{}: no readable frame (foxglove.RawImage rgb8, bgr8 or mono8; foxglove.CompressedImage jpeg or png)",
                 path.display()
             );
         }
