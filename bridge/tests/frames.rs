@@ -220,7 +220,7 @@ fn gps_to_target_agrees_with_pymap3d_to_1mm() {
         .map(|(a, b, c)| format!("({a:.10},{b:.10},{c:.6})"))
         .collect();
     let script = format!(
-        "import pymap3d\nfor la, lo, h in [{}]:\n    e, n, u = pymap3d.geodetic2enu(la, lo, h, {lat0}, {lon0}, {h0})\n    print(repr(e), repr(n), repr(u))\n",
+        "import pymap3d\nfor la, lo, h in [{}]:\n    e, n, u = pymap3d.geodetic2enu(la, lo, h, {lat0}, {lon0}, {h0})\n    print(repr(float(e)), repr(float(n)), repr(float(u)))\n",
         list.join(",")
     );
     let out = match Command::new("python3").arg("-c").arg(&script).output() {

@@ -23,6 +23,13 @@
 //! pose. Faults still follow the scenario's schedule. [`crate::live`] publishes a
 //! source live on the frame service, pose feed included.
 //!
+//! A scenario whose `[shutter]` is not global (a rolling shutter, an exposure) is
+//! rendered from the motion within each frame ([`Renderer::render_moving_into`]):
+//! the scenario's own motion when the frame's pose is the scenario's, else the pose
+//! given carried on at the velocity since the previous frame's ([`Carried`]): a
+//! vehicle's pose says where it is, not how it moves. [`FrameInfo::pose`] is the
+//! pose at the frame's time, the middle row's, as the conventions define truth.
+//!
 //! [`record`] writes `DIR/frames/NNNNNN.png` and `DIR/truth.csv` exactly as in
 //! `shared/samples` (header `frame,t_ns,kind,x,y,z,qw,qx,qy,qz,roll,pitch,yaw`);
 //! [`record_to`] can also (or instead) write an MCAP file for Foxglove.
@@ -30,6 +37,7 @@
 use crate::render::{Fault, FrameKind, RenderError, Renderer};
 use crate::scenario::{FaultSchedule, Scenario};
 use estimator::Pose;
+use nalgebra::{UnitQuaternion, Vector3};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -75,6 +83,8 @@ pub struct SynthSource {
     schedule: FaultSchedule,
     feed: Option<PoseFeed>,
     next: u64,
+    /// The previous frame's pose, to carry an outside pose through its frame.
+    last: Option<(u64, Pose)>,
 }
 
 impl SynthSource {
@@ -92,6 +102,7 @@ impl SynthSource {
             scenario,
             feed: None,
             next: 0,
+            last: None,
         })
     }
 
@@ -157,6 +168,7 @@ impl SynthSource {
     /// Starts the scenario again at its first frame (same poses, faults and noise).
     pub fn rewind(&mut self) {
         self.next = 0;
+        self.last = None;
         self.schedule = self.scenario.schedule();
     }
 
@@ -171,13 +183,80 @@ impl SynthSource {
         let mut rng = self.schedule.parameter_rng(frame);
         let fault: Fault = self.renderer.draw_fault(kind, pose, &mut rng)?;
         let seed = self.scenario.seed ^ frame.wrapping_mul(0x9e37_79b9_7f4a_7c15);
-        self.renderer.render_into(pose, &fault, seed, out)?;
+        let last = self.last.replace((frame, *pose));
+        let (scenario, shutter) = (&self.scenario, self.scenario.shutter);
+        if !shutter.needs_motion() {
+            self.renderer.render_into(pose, &fault, seed, out)?;
+        } else if self.feed.is_none() && *pose == scenario.pose(frame) {
+            let pose_at = |dt: f64| scenario.pose_at(frame, dt);
+            self.renderer
+                .render_moving_into(&pose_at, &shutter, &fault, seed, out)?;
+        } else {
+            let carried = Carried::new(pose, last, frame, scenario.rate);
+            let pose_at = |dt: f64| carried.at(dt);
+            self.renderer
+                .render_moving_into(&pose_at, &shutter, &fault, seed, out)?;
+        }
         Ok(FrameInfo {
             frame,
             t_ns,
             kind,
             pose: *pose,
         })
+    }
+}
+
+/// An outside pose carried through its frame at constant linear and angular
+/// velocity, those from the previous frame's pose to this one: what a rolling or
+/// blurred frame needs when only one pose a frame is known.
+///
+/// Without a previous pose one or two frames back, or after a jump no vehicle makes
+/// in that time (over 20 m/s or 20 rad/s: a reset, not motion), the camera is taken
+/// as still during the frame.
+#[derive(Debug, Clone, Copy)]
+pub struct Carried {
+    pose: Pose,
+    velocity: Vector3<f64>,
+    /// Angular velocity in the camera frame, rad/s.
+    spin: Vector3<f64>,
+}
+
+impl Carried {
+    /// `pose` is frame `frame`'s, `previous` the last pose before it and its frame,
+    /// `rate` the frame rate (frames/s).
+    pub fn new(pose: &Pose, previous: Option<(u64, Pose)>, frame: u64, rate: f64) -> Carried {
+        let still = Carried {
+            pose: *pose,
+            velocity: Vector3::zeros(),
+            spin: Vector3::zeros(),
+        };
+        let Some((before, prev)) = previous else {
+            return still;
+        };
+        let gap = frame.wrapping_sub(before);
+        if !(1..=2).contains(&gap) || !prev.is_finite() || !pose.is_finite() || rate <= 0.0 {
+            return still;
+        }
+        let dt = gap as f64 / rate;
+        let velocity = (pose.position - prev.position) / dt;
+        let spin = (prev.rotation.inverse() * pose.rotation).scaled_axis() / dt;
+        let sane = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite()) && v.norm() <= 20.0;
+        if !(sane(&velocity) && sane(&spin)) {
+            return still;
+        }
+        Carried {
+            pose: *pose,
+            velocity,
+            spin,
+        }
+    }
+
+    /// The pose `dt` s from the frame's time.
+    pub fn at(&self, dt: f64) -> Pose {
+        Pose::new(
+            self.pose.position + self.velocity * dt,
+            self.pose.rotation * UnitQuaternion::from_scaled_axis(self.spin * dt),
+        )
     }
 }
 
@@ -272,6 +351,7 @@ pub fn describe(s: &Scenario) -> String {
     }
     let (lo, hi) = s.height_range();
     out += &format!("  height {lo:.3} .. {hi:.3} m\n");
+    out += &format!("  shutter {}\n", s.shutter);
     out
 }
 

@@ -51,6 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             third_harmonic: true,
             nuisance: true,
             terms: std::env::var_os("NO_TERMS").is_none(),
+            motion: None,
         };
         for (i, s) in strips.iter().enumerate() {
             let ws = demodulate(&image, &table, &camera, &t.pose, i, s, &settings);

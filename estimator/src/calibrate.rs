@@ -100,6 +100,7 @@ impl Calibrator {
             third_harmonic: true,
             nuisance: false,
             terms: true,
+            motion: None,
         };
         let mut added = 0;
         for (i, s) in self.strips.iter().enumerate() {

@@ -10,6 +10,7 @@
 //! - [`image`]: borrowed and owned RGB8 frames.
 //! - [`estimate`]: what a frame yields: a [`estimate::Fix`] or a [`estimate::Reason`].
 //! - [`observation`]: one frame after the light stage, the input of the fringe solvers.
+//! - [`motion`]: the camera's motion within a rolling-shutter frame, from the track.
 //! - [`light`]: red-light detection, A..E labelling, sub-pixel centroids.
 //! - [`moire`]: the `moire` method: joint exact fit of lights and fringe phases, integers, re-acquisition.
 //! - [`pnp`]: camera pose from the lights (homography + Levenberg-Marquardt; LM helper).
@@ -26,6 +27,7 @@ pub mod fringe;
 pub mod image;
 pub mod light;
 pub mod moire;
+pub mod motion;
 pub mod observation;
 pub mod pipeline;
 pub mod pnp;

@@ -1,6 +1,7 @@
 //! What the light stage hands the fringe stage for one frame.
 
 use crate::image::RgbImage;
+use crate::motion::RowMotion;
 use crate::pose::Pose;
 use nalgebra::Point2;
 
@@ -21,4 +22,8 @@ pub struct Observation<'a> {
     pub lights_rms_px: f64,
     /// Capture time of the frame, ns (for frame-to-frame unwrapping and prediction).
     pub t_ns: u64,
+    /// A rolling shutter's motion over the frame, when the camera has one and the
+    /// track gives it: `lights` are already moved to the middle row's time, the
+    /// fringe windows are moved by the solver.
+    pub motion: Option<RowMotion>,
 }

@@ -12,6 +12,7 @@ use crate::estimate::{Estimate, Fix, IntegerSource, Method, Reason};
 use crate::image::RgbImage;
 use crate::light::{LightFinder, LightOptions, LightSet};
 use crate::moire::MoireSolver;
+use crate::motion::{FrameMotion, FrameOutcome, MotionSources};
 use crate::observation::Observation;
 use crate::pose::Pose;
 use crate::target::Target;
@@ -28,6 +29,9 @@ pub struct EstimatorOptions {
     pub max_light_error_px: f64,
     /// Lowest camera height above the target plane accepted, metres.
     pub min_height: f64,
+    /// Rolling-shutter readout, first row to last, seconds (0: a global shutter). A
+    /// property of the camera, given beside its calibration file.
+    pub readout_s: f64,
 }
 
 impl Default for EstimatorOptions {
@@ -36,6 +40,7 @@ impl Default for EstimatorOptions {
             lights: LightOptions::default(),
             max_light_error_px: 5.0,
             min_height: 0.02,
+            readout_s: 0.0,
         }
     }
 }
@@ -70,6 +75,8 @@ pub struct Estimator {
     /// The previous frame gave a fix (for `reacquired` of the lights method).
     had_fix: bool,
     last_lights: Option<LightSet>,
+    /// Where a rolling shutter's motion over a frame comes from ([`crate::motion`]).
+    motion: MotionSources,
 }
 
 impl Estimator {
@@ -92,6 +99,7 @@ impl Estimator {
             solver,
             had_fix: false,
             last_lights: None,
+            motion: MotionSources::default(),
         }
     }
 
@@ -114,6 +122,31 @@ impl Estimator {
         }
     }
 
+    /// The last frame's joint fit when it passed the integer and residual checks.
+    fn consistent_fit(&self) -> Option<&crate::moire::fit::FitResult> {
+        let report = self.moire()?.report();
+        report.fit.as_ref().filter(|_| report.consistent)
+    }
+
+    /// The time offset, seconds, the last frame's observations (lights and windows)
+    /// are centred on under a rolling shutter: 0 for a global one.
+    fn observed_offset(&self, motion: &FrameMotion) -> f64 {
+        let Some(m) = motion.known() else {
+            return 0.0;
+        };
+        let windows = self.moire().map(|s| &s.report().windows[..]).unwrap_or(&[]);
+        let lights = self.last_lights.iter().flat_map(|l| l.pixels);
+        let rows: Vec<f64> = windows
+            .iter()
+            .map(|w| w.pixel.y)
+            .chain(lights.map(|p| p.y))
+            .collect();
+        if rows.is_empty() {
+            return 0.0;
+        }
+        m.row_offset_s(rows.iter().sum::<f64>() / rows.len() as f64)
+    }
+
     /// The lights of the last frame, when the light stage found them.
     pub fn last_lights(&self) -> Option<&LightSet> {
         self.last_lights.as_ref()
@@ -123,20 +156,58 @@ impl Estimator {
     pub fn reset(&mut self) {
         self.solver.lose();
         self.had_fix = false;
+        self.motion.clear();
     }
 
     /// Estimates the pose of one frame. `reference` is an external pose for this frame
     /// (as the thesis used Vicon); the fringe solvers use it only on (re-)acquisition.
     pub fn estimate(&mut self, image: &RgbImage, t_ns: u64, reference: Option<&Pose>) -> Estimate {
-        let result = self.run(image, t_ns, reference);
+        let motion = self.motion_at(t_ns);
+        self.estimate_moving(image, t_ns, reference, &motion)
+    }
+
+    /// The camera's motion over a frame at `t_ns` as the estimator's own track has it:
+    /// global without a readout, from the last fixes, else from the last lights poses.
+    pub fn motion_at(&self, t_ns: u64) -> FrameMotion {
+        let rows = self.camera.height() as usize;
+        self.motion.frame_motion(self.options.readout_s, rows, t_ns)
+    }
+
+    /// [`Self::estimate`] with the motion over the frame given (from an inertial
+    /// sensor, a reference, or a test's truth) instead of taken from the track.
+    pub fn estimate_moving(
+        &mut self,
+        image: &RgbImage,
+        t_ns: u64,
+        reference: Option<&Pose>,
+        motion: &FrameMotion,
+    ) -> Estimate {
+        let result = self.run(image, t_ns, reference, motion);
         if result.is_err() {
             self.solver.lose();
         }
+        let outcome = FrameOutcome {
+            t_ns,
+            fix: result.as_ref().ok().map(|f| f.pose),
+            fit: self.consistent_fit().map(|f| (f.pose, f.rate)),
+            observed_offset_s: self.observed_offset(motion),
+            lights: self
+                .last_lights
+                .filter(|l| l.cut.is_none())
+                .map(|l| l.fit.pose),
+        };
+        self.motion.record(&outcome);
         self.had_fix = result.is_ok();
         result
     }
 
-    fn run(&mut self, image: &RgbImage, t_ns: u64, reference: Option<&Pose>) -> Estimate {
+    fn run(
+        &mut self,
+        image: &RgbImage,
+        t_ns: u64,
+        reference: Option<&Pose>,
+        motion: &FrameMotion,
+    ) -> Estimate {
         self.last_lights = None;
         if let Solver::Moire(s) = &mut self.solver {
             s.clear_report();
@@ -146,7 +217,9 @@ impl Estimator {
         {
             return Err(Reason::BadFrame);
         }
-        let lights = self.finder.find(image, &self.camera, &self.target)?;
+        let lights = self
+            .finder
+            .find_moving(image, &self.camera, &self.target, motion)?;
         self.last_lights = Some(lights);
         let fit = lights.fit;
         self.sane(&fit.pose, &lights, &self.camera)?;
@@ -162,8 +235,8 @@ impl Estimator {
                 integers: IntegerSource::NotUsed,
                 reacquired: !self.had_fix,
             },
-            Solver::Thesis(s) => s.solve(&observation(image, &lights, t_ns), reference)?,
-            Solver::Moire(s) => s.solve(&observation(image, &lights, t_ns), reference)?,
+            Solver::Thesis(s) => s.solve(&observation(image, &lights, t_ns, motion), reference)?,
+            Solver::Moire(s) => s.solve(&observation(image, &lights, t_ns, motion), reference)?,
         };
         // The moire solver may have learnt that the camera file is off: where its pose
         // puts the lights is checked through the lens it used.
@@ -193,7 +266,12 @@ impl Estimator {
     }
 }
 
-fn observation<'a>(image: &RgbImage<'a>, lights: &LightSet, t_ns: u64) -> Observation<'a> {
+fn observation<'a>(
+    image: &RgbImage<'a>,
+    lights: &LightSet,
+    t_ns: u64,
+    motion: &FrameMotion,
+) -> Observation<'a> {
     Observation {
         image: *image,
         lights: lights.pixels,
@@ -201,5 +279,6 @@ fn observation<'a>(image: &RgbImage<'a>, lights: &LightSet, t_ns: u64) -> Observ
         lights_pose: lights.fit.pose,
         lights_rms_px: lights.fit.rms_px,
         t_ns,
+        motion: motion.known(),
     }
 }

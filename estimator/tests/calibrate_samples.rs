@@ -99,6 +99,7 @@ fn fly(set: &str, target: &Target) -> Option<(usize, usize, usize, f64, f64)> {
             lights_pose: fit.pose,
             lights_rms_px: fit.rms_px,
             t_ns: row.t_ns,
+            motion: None,
         };
         if let Ok(fix) = solver.solve(&obs, None) {
             valid += 1;

@@ -40,6 +40,7 @@ fn observe<'a>(
         lights_pose: seed,
         lights_rms_px: 0.05,
         t_ns: row.t_ns,
+        motion: None,
     }
 }
 

@@ -39,6 +39,7 @@ fn run_with(set: &str, solver_camera: &Camera, config: MoireConfig) -> Option<Er
                     lights_pose: fit.pose,
                     lights_rms_px: fit.rms_px,
                     t_ns: row.t_ns,
+                    motion: None,
                 };
                 let t1 = Instant::now();
                 let est = solver.solve(&obs, None);

@@ -58,6 +58,7 @@ fn larger_sensor_modes_meet_the_bars() {
                 lights_pose: perturbed(&row.pose, &mut rng),
                 lights_rms_px: 0.05 * s as f64,
                 t_ns: row.t_ns,
+                motion: None,
             };
             errs.frames += 1;
             let t0 = Instant::now();

@@ -25,6 +25,7 @@ fn run(set: &str, solver_camera: Camera, render_camera: &Camera, noise_px: f64) 
             lights_pose: perturbed(&row.pose, &mut rng),
             lights_rms_px: noise_px,
             t_ns: row.t_ns,
+            motion: None,
         };
         errs.frames += 1;
         let t0 = Instant::now();

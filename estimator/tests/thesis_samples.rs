@@ -142,6 +142,7 @@ fn run(set: &str, seeded: bool) -> Option<(Maxima, Vec<Estimate>)> {
             lights_pose: fit.pose,
             lights_rms_px: fit.rms_px,
             t_ns: t.t_ns,
+            motion: None,
         };
         let started = Instant::now();
         let est = solver.solve(&obs, seeded.then_some(&t.pose));

@@ -129,6 +129,7 @@ fn observe<'a>(
         lights_pose: Pose::from_rpy(off, r + dr, p, y),
         lights_rms_px: 0.1,
         t_ns,
+        motion: None,
     }
 }
 

@@ -23,6 +23,7 @@ use std::process::ExitCode;
         synth record capture/scenarios/hover.toml --out /tmp/hover\n  \
         synth record capture/scenarios/faults.toml --out /tmp/faults --frames 100\n  \
         synth record capture/scenarios/descent.toml --mcap /tmp/descent.mcap\n  \
+        synth record capture/scenarios/rolling.toml --out /tmp/rolling   # rolling shutter\n  \
         synth render --pose 0.1075,0.1397,0.6,0,0,0 --out level.png\n  \
         synth render --pose 0.1,0.15,0.4,0.05,-0.03,0.2 --fault snow --out snow.png\n  \
         synth check capture/scenarios/grid.toml"

@@ -10,6 +10,12 @@
 //! noise ([`post`]) and, on demand, a fault ([`faults`]). Rows run in parallel
 //! (rayon); the buffers live in the [`Renderer`], so a frame allocates nothing.
 //!
+//! A moving camera with a rolling shutter or a non-zero exposure
+//! ([`Renderer::render_moving_into`], [`shutter`]) traces each row from the poses
+//! of its own exposure window and averages them in linear light before the blur,
+//! gamma and noise, as a sensor row integrates light before it is read (its
+//! per-row corner buffer is sized once, on the first such frame).
+//!
 //! Modules:
 //! - [`rays`]: the per-camera ray table.
 //! - [`optics`]: refraction through the layer stack, Ronchi rulings.
@@ -17,6 +23,7 @@
 //! - [`floor`]: the floor texture.
 //! - [`trace`]: casting one row's samples, with per-pixel fast paths.
 //! - [`post`]: blur, gamma, noise.
+//! - [`shutter`]: row exposure times (rolling shutter) and motion-blur instants.
 //! - [`faults`]: snow, tint, red blob, black.
 
 pub mod faults;
@@ -25,10 +32,12 @@ pub mod optics;
 pub mod post;
 pub mod rays;
 pub mod scene;
+pub mod shutter;
 pub mod trace;
 
 pub use faults::{Fault, FrameKind};
 pub use scene::{Appearance, RedBlob};
+pub use shutter::Shutter;
 
 use estimator::{Camera, Pose, RgbFrame, Target};
 use post::{GammaLut, RowNoise};
@@ -78,6 +87,8 @@ impl Default for RenderSettings {
 pub enum RenderError {
     #[error("render settings: `{key}` {problem}")]
     Settings { key: &'static str, problem: String },
+    #[error("shutter: `{key}` {problem}")]
+    Shutter { key: &'static str, problem: String },
     #[error("pose: {0}")]
     Pose(String),
     #[error("output buffer holds {len} bytes, a {width}x{height} RGB8 frame needs {need}")]
@@ -127,6 +138,9 @@ pub struct Renderer {
     kernel: Vec<f32>,
     lut: GammaLut,
     corners: Vec<[f32; 2]>,
+    /// A moving render's pixel corners, each row's own pair of corner rows (its
+    /// upper and lower corners at the row's instant); sized on the first such frame.
+    row_corners: Vec<[f32; 2]>,
     linear: Vec<f32>,
     blurred: Vec<f32>,
 }
@@ -151,6 +165,7 @@ impl Renderer {
             rays,
             scene,
             corners: vec![[0.0; 2]; (camera_w + 1) * (camera_h + 1)],
+            row_corners: Vec::new(),
             linear: vec![0.0; n],
             blurred: vec![0.0; n],
         })
@@ -222,6 +237,55 @@ impl Renderer {
         seed: u64,
         out: &mut [u8],
     ) -> Result<(), RenderError> {
+        self.check_buffer(out)?;
+        let view = Self::view(pose)?;
+        if let Fault::Black = fault {
+            black_frame(out, self.camera.width() as usize, seed);
+            return Ok(());
+        }
+        self.trace_still(&view, &extras_of(fault));
+        self.finish(fault, seed, out);
+        Ok(())
+    }
+
+    /// Renders the frame of a camera moving as `pose_at` says (the pose at an offset
+    /// from the frame's time, s; 0 is the frame's time, that of the middle row) seen
+    /// through `shutter`: each row from the poses of its own exposure window, the
+    /// mean over [`Shutter::sub_exposures`] instants of it in linear light, then
+    /// blur, gamma and noise as [`Renderer::render_into`]. With [`Shutter::GLOBAL`],
+    /// or a shutter that reads all rows at once and a camera that does not move
+    /// during the exposure, it gives `render_into`'s bytes at `pose_at(0)`. A fault
+    /// is drawn for the frame's pose ([`Renderer::draw_fault`] at `pose_at(0)`).
+    ///
+    /// It costs about K still frames for K instants (1 without exposure, up to 16).
+    pub fn render_moving_into(
+        &mut self,
+        pose_at: &(dyn Fn(f64) -> Pose + Sync),
+        shutter: &Shutter,
+        fault: &Fault,
+        seed: u64,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
+        shutter.validate()?;
+        self.check_buffer(out)?;
+        let view = Self::view(&pose_at(0.0))?;
+        if let Fault::Black = fault {
+            black_frame(out, self.camera.width() as usize, seed);
+            return Ok(());
+        }
+        let extras = extras_of(fault);
+        let k = shutter.sub_exposures(&self.camera, pose_at);
+        if shutter.readout_s == 0.0 && k == 1 {
+            // One instant for every row: exactly the still frame at the frame's time.
+            self.trace_still(&view, &extras);
+        } else {
+            self.trace_moving(pose_at, shutter, k, &extras)?;
+        }
+        self.finish(fault, seed, out);
+        Ok(())
+    }
+
+    fn check_buffer(&self, out: &[u8]) -> Result<(), RenderError> {
         let (w, h) = (self.camera.width() as usize, self.camera.height() as usize);
         if out.len() != w * h * 3 {
             return Err(RenderError::Buffer {
@@ -231,27 +295,19 @@ impl Renderer {
                 height: h,
             });
         }
-        let view = Self::view(pose)?;
-        if let Fault::Black = fault {
-            black_frame(out, w, seed);
-            return Ok(());
-        }
-        let extras = Extras {
-            blob: match fault {
-                Fault::RedBlob(b) => Some(*b),
-                _ => None,
-            },
-        };
-        let gain = match fault {
-            Fault::Tint { gain } => *gain,
-            _ => [1.0; 3],
-        };
+        Ok(())
+    }
+
+    /// Linear pixel values of the frame seen from one view, into `linear`: corners
+    /// once, shared by the rows above and below them.
+    fn trace_still(&mut self, view: &View, extras: &Extras) {
+        let w = self.camera.width() as usize;
         let n = self.rays.samples_per_side();
         let rays = &self.rays;
         self.corners
             .par_chunks_mut(w + 1)
             .zip(rays.corners().par_chunks(w + 1))
-            .for_each(|(out, rays)| trace::corner_row(&view, rays, out));
+            .for_each(|(out, rays)| trace::corner_row(view, rays, out));
         let (scene, corners) = (&self.scene, &self.corners);
         self.linear
             .par_chunks_mut(w * 3)
@@ -259,8 +315,72 @@ impl Renderer {
             .for_each(|(v, row)| {
                 let upper = &corners[v * (w + 1)..(v + 1) * (w + 1)];
                 let lower = &corners[(v + 1) * (w + 1)..(v + 2) * (w + 1)];
-                trace::trace_row(scene, &view, &extras, rays.row(v), n * n, upper, lower, row)
+                trace::trace_row(scene, view, extras, rays.row(v), n * n, upper, lower, row)
             });
+    }
+
+    /// Linear pixel values of a moving camera's frame, into `linear`: row v is the
+    /// mean of `k` traces, each from the view at one instant of its exposure window.
+    ///
+    /// A row casts its own upper and lower corners at each instant rather than
+    /// sharing corner rows with its neighbours (which are exposed at other times):
+    /// the footprint tests of [`trace`] then bound the very samples they classify,
+    /// so the shortcuts stay exact however fast the camera moves. Corners cost a ray
+    /// per pixel against `n * n` for the samples. `blurred` is free until the lens
+    /// blur and holds each instant's row before it is added in.
+    fn trace_moving(
+        &mut self,
+        pose_at: &(dyn Fn(f64) -> Pose + Sync),
+        shutter: &Shutter,
+        k: usize,
+        extras: &Extras,
+    ) -> Result<(), RenderError> {
+        let (w, h) = (self.camera.width() as usize, self.camera.height() as usize);
+        let n = self.rays.samples_per_side();
+        if self.row_corners.len() != 2 * (w + 1) * h {
+            self.row_corners = vec![[0.0; 2]; 2 * (w + 1) * h];
+        }
+        let (rays, scene) = (&self.rays, &self.scene);
+        let corner_rays = rays.corners();
+        let inv_k = 1.0 / k as f32;
+        self.linear
+            .par_chunks_mut(w * 3)
+            .zip(self.blurred.par_chunks_mut(w * 3))
+            .zip(self.row_corners.par_chunks_mut(2 * (w + 1)))
+            .enumerate()
+            .try_for_each(|(v, ((acc, scratch), corners))| {
+                let (upper, lower) = corners.split_at_mut(w + 1);
+                let t_row = shutter.row_offset_s(v as f64, h);
+                for i in 0..k {
+                    let t = t_row + shutter.sub_exposure_offset_s(i, k);
+                    let view = Self::view(&pose_at(t))?;
+                    trace::corner_row(&view, &corner_rays[v * (w + 1)..(v + 1) * (w + 1)], upper);
+                    let below = &corner_rays[(v + 1) * (w + 1)..(v + 2) * (w + 1)];
+                    trace::corner_row(&view, below, lower);
+                    let px = rays.row(v);
+                    if i == 0 {
+                        trace::trace_row(scene, &view, extras, px, n * n, upper, lower, acc);
+                    } else {
+                        trace::trace_row(scene, &view, extras, px, n * n, upper, lower, scratch);
+                        acc.iter_mut()
+                            .zip(scratch.iter())
+                            .for_each(|(a, s)| *a += s);
+                    }
+                }
+                if k > 1 {
+                    acc.iter_mut().for_each(|a| *a *= inv_k);
+                }
+                Ok(())
+            })
+    }
+
+    /// Lens blur, gains, gamma, noise and snow: `linear` to the output bytes.
+    fn finish(&mut self, fault: &Fault, seed: u64, out: &mut [u8]) {
+        let (w, h) = (self.camera.width() as usize, self.camera.height() as usize);
+        let gain = match fault {
+            Fault::Tint { gain } => *gain,
+            _ => [1.0; 3],
+        };
         // Lens blur: rows into `blurred`, then columns back into `linear`.
         let kernel = &self.kernel;
         self.blurred
@@ -292,7 +412,6 @@ impl Renderer {
                 faults::snow_row(row, &mut snow, *density);
             }
         });
-        Ok(())
     }
 
     /// Renders into a new frame.
@@ -309,6 +428,16 @@ impl Renderer {
     }
 }
 
+/// What a fault adds to the scene itself.
+fn extras_of(fault: &Fault) -> Extras {
+    Extras {
+        blob: match fault {
+            Fault::RedBlob(b) => Some(*b),
+            _ => None,
+        },
+    }
+}
+
 /// No picture: the receiver's black, a level or two of noise.
 fn black_frame(out: &mut [u8], width: usize, seed: u64) {
     out.par_chunks_mut(width * 3)
@@ -319,4 +448,35 @@ fn black_frame(out: &mut [u8], width: usize, seed: u64) {
                 *o = noise.gaussian().abs().round().min(255.0) as u8;
             }
         });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    /// K instants of a still camera average to the one instant: the sum over the
+    /// exposure adds no bias (the public path takes one instant for a still camera,
+    /// so only here are several of them compared).
+    #[test]
+    fn averaging_still_instants_keeps_the_still_frame() {
+        let settings = RenderSettings {
+            supersampling: 1,
+            ..RenderSettings::default()
+        };
+        let (camera, target) = (Camera::default_eyecam(), Target::default_thesis());
+        let mut r = Renderer::new(camera, target, settings).unwrap();
+        let pose = Pose::from_rpy(Vector3::new(0.1075, 0.1397, 0.6), 0.02, 0.0, 0.1);
+        r.trace_still(&Renderer::view(&pose).unwrap(), &Extras::default());
+        let want = r.linear.clone();
+        let shutter = Shutter::new(0.03, 0.01).unwrap();
+        r.trace_moving(&|_| pose, &shutter, 5, &Extras::default())
+            .unwrap();
+        let worst = want
+            .iter()
+            .zip(&r.linear)
+            .map(|(a, b)| (a - b).abs() / a.abs().max(1e-3))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{worst}");
+    }
 }

@@ -13,8 +13,12 @@
 //! [render]               # optional; the defaults match the reference renders
 //! supersampling = 4      # also blur_sigma, noise_sigma, noise_correlation, gamma
 //!
+//! [shutter]              # optional; the camera's timing, s (default 0, 0: global)
+//! readout = 0.030        # first to last row (rolling shutter), 0 ..= 0.2
+//! exposure = 0.004       # each row's exposure (motion blur), 0 ..= 0.2
+//!
 //! [motion]
-//! kind = "hover"         # hover | wander | descent | grid
+//! kind = "hover"         # hover | wander | descent | approach | grid
 //! centre = [0.1075, 0.1397, 0.6]
 //!
 //! [faults]               # optional per-frame rates
@@ -25,6 +29,10 @@
 //!
 //! Unknown keys and bad values are errors that name the key.
 //!
+//! With a shutter other than global, a frame is rendered from the motion within it
+//! ([`Scenario::pose_at`]): rows at their own times, blurred over the exposure. The
+//! truth of a frame stays the pose at its time, that of the middle row.
+//!
 //! Modules: [`motion`] (trajectories), [`schedule`] (fault kinds per frame).
 
 pub mod motion;
@@ -33,7 +41,7 @@ pub mod schedule;
 pub use motion::{Motion, MotionSpec};
 pub use schedule::{FaultRates, FaultSchedule};
 
-use crate::render::{FrameKind, RenderSettings};
+use crate::render::{FrameKind, RenderError, RenderSettings, Shutter};
 use estimator::camera::CameraError;
 use estimator::target::TargetError;
 use estimator::{Camera, Pose, Target};
@@ -75,6 +83,8 @@ struct File {
     target: Option<PathBuf>,
     #[serde(default)]
     render: RenderTable,
+    #[serde(default)]
+    shutter: ShutterTable,
     motion: MotionSpec,
     #[serde(default)]
     faults: FaultRates,
@@ -90,6 +100,14 @@ struct RenderTable {
     gamma: Option<f64>,
 }
 
+/// The camera's shutter timing, s.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShutterTable {
+    readout: Option<f64>,
+    exposure: Option<f64>,
+}
+
 /// A loaded, validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -101,6 +119,8 @@ pub struct Scenario {
     pub camera: Camera,
     pub target: Target,
     pub render: RenderSettings,
+    /// The camera's readout and exposure ([`Shutter::GLOBAL`] unless set).
+    pub shutter: Shutter,
     pub motion: Motion,
     pub faults: FaultRates,
 }
@@ -152,10 +172,16 @@ impl Scenario {
             look: d.look,
         };
         render.validate().map_err(|e| match e {
-            crate::render::RenderError::Settings { key, problem } => {
-                bad(&format!("render.{key}"), problem)
-            }
+            RenderError::Settings { key, problem } => bad(&format!("render.{key}"), problem),
             other => bad("render", other.to_string()),
+        })?;
+        let shutter = Shutter::new(
+            f.shutter.readout.unwrap_or(0.0),
+            f.shutter.exposure.unwrap_or(0.0),
+        )
+        .map_err(|e| match e {
+            RenderError::Shutter { key, problem } => bad(&format!("shutter.{key}"), problem),
+            other => bad("shutter", other.to_string()),
         })?;
         f.faults.validate()?;
         let motion = Motion::new(f.motion, f.seed, &camera, &target)?;
@@ -171,6 +197,7 @@ impl Scenario {
             camera,
             target,
             render,
+            shutter,
             motion,
             faults: f.faults,
         })
@@ -191,9 +218,17 @@ impl Scenario {
         (frame as f64 * 1e9 / self.rate).round() as u64
     }
 
-    /// The true camera pose of a frame.
+    /// The true camera pose of a frame (at its time: the middle row's).
     pub fn pose(&self, frame: u64) -> Pose {
-        self.motion.pose(frame, self.t_ns(frame) as f64 * 1e-9)
+        self.pose_at(frame, 0.0)
+    }
+
+    /// The true camera pose `offset_s` seconds from a frame's time: where the camera
+    /// is while a row of a rolling-shutter frame, or part of an exposure, is taken.
+    /// A grid's poses are still (the same at every offset).
+    pub fn pose_at(&self, frame: u64, offset_s: f64) -> Pose {
+        self.motion
+            .pose(frame, self.t_ns(frame) as f64 * 1e-9 + offset_s)
     }
 
     /// How many of the scenario's frames carry each kind ([`FrameKind::ALL`] order).

@@ -42,6 +42,11 @@ pub struct Args {
     /// Frame rate used for time stamps when no reference gives them, frames per second.
     #[arg(long, default_value_t = 20.0)]
     fps: f64,
+    /// Rolling-shutter readout of the camera, first row to last, milliseconds (0: a
+    /// global shutter). Each row r of H is taken as exposed at
+    /// t + (r - (H-1)/2) * readout / H and the poses are the middle row's.
+    #[arg(long, default_value_t = 0.0)]
+    readout_ms: f64,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -50,6 +55,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.fps.is_finite() && args.fps > 0.0,
         "--fps must be positive"
+    );
+    anyhow::ensure!(
+        args.readout_ms.is_finite() && (0.0..=200.0).contains(&args.readout_ms),
+        "--readout-ms must be 0 to 200 ms"
     );
     let reference: HashMap<u64, TruthRow> = match &args.reference {
         Some(p) => read_truth(p)?.into_iter().map(|r| (r.frame, r)).collect(),
@@ -62,7 +71,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.frames.display()
     );
     let mut writer = PoseWriter::create(&args.out)?;
-    let mut est = Estimator::new(camera, target, args.method, EstimatorOptions::default());
+    let options = EstimatorOptions {
+        readout_s: args.readout_ms * 1e-3,
+        ..EstimatorOptions::default()
+    };
+    let mut est = Estimator::new(camera, target, args.method, options);
 
     let bar = ProgressBar::new(frames.len() as u64);
     if !std::io::stderr().is_terminal() {

@@ -18,6 +18,7 @@ pub mod siting;
 use crate::camera::Camera;
 use crate::estimate::Reason;
 use crate::image::RgbImage;
+use crate::motion::FrameMotion;
 use crate::pnp::PnpFit;
 use crate::target::Target;
 use blob::{Balance, Blob, BlobOptions, BlobScanner};
@@ -141,19 +142,43 @@ impl LightFinder {
         }
     }
 
-    /// Finds, labels and measures the five lights of a frame.
+    /// Finds, labels and measures the five lights of a global-shutter frame.
     pub fn find(
         &mut self,
         image: &RgbImage,
         camera: &Camera,
         target: &Target,
     ) -> Result<LightSet, Reason> {
-        let opt = self.options;
+        self.find_moving(image, camera, target, &FrameMotion::Global)
+    }
+
+    /// Finds, labels and measures the five lights of a frame taken with `motion`: with
+    /// a known rolling-shutter motion every blob is moved to the middle row's time
+    /// before the layout search; with a rolling shutter whose motion is not known yet
+    /// the layout's rigid-fit limits are widened by the skew the readout can cause
+    /// ([`FrameMotion::skew_allowance_px`]), so that the track can start.
+    pub fn find_moving(
+        &mut self,
+        image: &RgbImage,
+        camera: &Camera,
+        target: &Target,
+        motion: &FrameMotion,
+    ) -> Result<LightSet, Reason> {
+        let mut opt = self.options;
+        let allow = motion.skew_allowance_px();
+        opt.layout.max_rms_px += 0.5 * allow;
+        opt.layout.max_residual_px += allow;
+        opt.layout.a_residual_px += allow;
         let balance = Balance::of_frame(image);
         self.blobs = self.scanner.scan(image, &balance, &opt.blob);
         let chroma = ChromaResolution::of_frame(image);
         if chroma == ChromaResolution::Reduced {
             self.place_by_luma(image, &balance);
+        }
+        if let Some(m) = motion.known() {
+            for b in &mut self.blobs {
+                b.centre = m.unroll_pixel(camera, b.centre);
+            }
         }
         let any_cut = self.blobs.iter().any(|b| b.at_border);
         if self.blobs.len() < 5 {

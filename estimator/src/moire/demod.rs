@@ -31,6 +31,7 @@ use super::model::StripModel;
 use super::rays::RayTable;
 use crate::camera::Camera;
 use crate::image::RgbImage;
+use crate::motion::RowMotion;
 use crate::pose::Pose;
 use crate::target::Pitch;
 use nalgebra::{DMatrix, DVector, Point2, SMatrix, SVector, Vector2, Vector3};
@@ -106,6 +107,10 @@ pub struct DemodSettings {
     /// Follow the rulings' terms at all; off, a plain moire fit (a first look at a pose
     /// still to be refined, at a fraction of the cost).
     pub terms: bool,
+    /// A rolling shutter's motion: each block row is predicted (which target point
+    /// its blocks see, what phase) from the pose moved on to that row's time, so the
+    /// residuals are those of the middle row's frame ([`crate::motion`]).
+    pub motion: Option<RowMotion>,
 }
 
 /// Per-window sums of the moire normal equations.
@@ -205,13 +210,29 @@ struct Solved<const P: usize> {
 impl Job<'_, '_> {
     fn run<const P: usize>(&self) -> Vec<WindowPhase> {
         let (strip, settings, count) = (self.strip, self.settings, self.count);
-        let Some(footprint) =
-            Footprint::of_strip(self.camera, self.table, self.pose, strip, settings.margin)
-        else {
+        // Under a rolling shutter the rows see the strip up to `spread` away from where
+        // the middle row does: the outline is widened by that, the exact test is per row.
+        let spread = settings.motion.map_or(0.0, |m| m.position_spread());
+        let Some(footprint) = Footprint::of_strip(
+            self.camera,
+            self.table,
+            self.pose,
+            strip,
+            settings.margin - spread,
+        ) else {
             return Vec::new();
         };
-        let m = *self.pose.rotation.to_rotation_matrix().matrix();
-        let c = self.pose.position;
+        let half_block = (self.table.block() as f64 - 1.0) / 2.0;
+        let row_view = |by: usize| {
+            let pose = match &settings.motion {
+                Some(mo) => {
+                    let row = (by * self.table.block()) as f64 + half_block;
+                    mo.rate.advance(self.pose, mo.row_offset_s(row))
+                }
+                None => *self.pose,
+            };
+            (*pose.rotation.to_rotation_matrix().matrix(), pose.position)
+        };
         let first = strip.start + settings.margin;
         let width = (strip.end - strip.start - 2.0 * settings.margin) / count as f64;
         let centre = |k: usize| first + (k as f64 + 0.5) * width;
@@ -245,6 +266,7 @@ impl Job<'_, '_> {
         let mut bottom_pow = [(0.0, 1.0); MAX_ORDER + 1];
         let mut acc = [Acc::<P>::new(); MAX_WINDOWS];
         for (by, span) in footprint.rows().filter(|(by, _)| by % row_step == 0) {
+            let (m, c) = row_view(by);
             for bx in span {
                 let n = self.table.ray(bx, by);
                 let ray = m * Vector3::new(n.x, n.y, 1.0);

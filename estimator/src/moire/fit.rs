@@ -26,10 +26,11 @@ use super::demod::{WindowPhase, NC};
 use super::lens::{pixel_derivative, ray_derivative, with_offsets, LensPrior};
 use super::model::StripModel;
 use crate::camera::Camera;
+use crate::motion::RowMotion;
 use crate::pose::Pose;
 use nalgebra::{
     DMatrix, DVector, Matrix3, Matrix4, Matrix6, Matrix6x4, Point2, UnitQuaternion, Vector2,
-    Vector3, Vector4,
+    Vector3, Vector4, Vector6,
 };
 use std::f64::consts::TAU;
 
@@ -60,6 +61,9 @@ pub struct FitResult {
     pub iterations: usize,
     /// Lens offsets from the base camera and their covariance, when the lens was free.
     pub lens: Option<(Vector4<f64>, Matrix4<f64>)>,
+    /// The rolling shutter's rate as this frame measured it (the given rate plus the
+    /// fitted correction), when the frame has one.
+    pub rate: Option<crate::motion::Rate>,
 }
 
 /// What one frame says about the lens at a pose, the lens held at the base camera.
@@ -88,6 +92,11 @@ pub struct Problem<'a> {
     /// True when `base_camera` is the camera the windows' rays were computed with, so
     /// those rays can be used as they are while the lens is held.
     pub table_rays: bool,
+    /// A rolling shutter's motion, when the frame has one: the lights and windows were
+    /// moved to the middle row's time with its rate, and the fit also solves for a
+    /// correction to that rate (under the rate's prior), each observation at its own
+    /// row's time ([`crate::motion`]).
+    pub rolling: Option<RowMotion>,
 }
 
 /// Per leaky strip: its window indices and the Cholesky factor of their correlated
@@ -124,6 +133,8 @@ struct State {
     position: Vector3<f64>,
     rotation: UnitQuaternion<f64>,
     lens: Vector4<f64>,
+    /// Correction to a rolling shutter's rate: velocity (m/s), angular rate (rad/s).
+    rate: Vector6<f64>,
 }
 
 impl Problem<'_> {
@@ -136,18 +147,32 @@ impl Problem<'_> {
         prior: bool,
         whiten: &Whitening,
     ) -> Option<(DVector<f64>, DMatrix<f64>)> {
-        let lens_cols = cols == 10;
-        let extra = if prior { 4 } else { 0 };
+        let lens_cols = cols == 10 || cols == 16;
+        let rolling = self.rolling.filter(|_| cols == 12 || cols == 16);
+        let rate_col = if lens_cols { 10 } else { 6 };
+        let extra = if prior { 4 } else { 0 } + if rolling.is_some() { 6 } else { 0 };
         let m = 2 * self.lights.len() + self.windows.len() + extra;
         let mut r = DVector::zeros(m);
         let mut j = DMatrix::zeros(if cols > 0 { m } else { 0 }, cols);
         let cam = with_offsets(self.base_camera, &s.lens)?;
         let scale = 1.0 + s.lens[0];
         let rot = s.rotation.to_rotation_matrix();
-        let rt = rot.inverse();
+        // A row's pose: the fitted one moved by the rate correction over the row's time.
+        let at_row = |y: f64| match &rolling {
+            Some(m) => {
+                let tau = m.row_offset_s(y);
+                let w = Vector3::new(s.rate[3], s.rate[4], s.rate[5]) * tau;
+                let r = (s.rotation * UnitQuaternion::from_scaled_axis(w)).to_rotation_matrix();
+                let v = Vector3::new(s.rate[0], s.rate[1], s.rate[2]);
+                (tau, r, s.position + v * tau)
+            }
+            None => (0.0, rot, s.position),
+        };
         let mut row = 0;
         for l in self.lights {
-            let p = rt * (l.target - s.position);
+            let (tau, rot, position) = at_row(l.pixel.y);
+            let rt = rot.inverse();
+            let p = rt * (l.target - position);
             if p.z <= 1e-6 {
                 return None;
             }
@@ -171,6 +196,10 @@ impl Problem<'_> {
                     for k in 0..3 {
                         j[(row + i, k)] = dpos[(i, k)] / l.sigma;
                         j[(row + i, 3 + k)] = drot[(i, k)] / l.sigma;
+                        if rolling.is_some() {
+                            j[(row + i, rate_col + k)] = tau * dpos[(i, k)] / l.sigma;
+                            j[(row + i, rate_col + 3 + k)] = tau * drot[(i, k)] / l.sigma;
+                        }
                     }
                 }
                 if lens_cols {
@@ -192,13 +221,17 @@ impl Problem<'_> {
                 w.ray
             };
             let nn = Vector3::new(n.x, n.y, 1.0);
+            let (tau, rot, _) = at_row(w.pixel.y);
             let (phi, grad) = self.strips[w.strip].phase_and_gradient(&(rot * nn))?;
             r[row] = (phi - meas) / w.noise;
             if cols > 0 {
-                let a = rt * grad;
+                let a = rot.inverse() * grad;
                 let drot = nn.cross(&a);
                 for k in 0..3 {
                     j[(row, 3 + k)] = drot[k] / w.noise;
+                    if rolling.is_some() {
+                        j[(row, rate_col + 3 + k)] = tau * drot[k] / w.noise;
+                    }
                 }
                 if lens_cols {
                     let dn = ray_derivative(&cam, scale, n)?;
@@ -211,6 +244,19 @@ impl Problem<'_> {
             row += 1;
         }
         whiten.apply(&mut r, &mut j, 2 * self.lights.len())?;
+        if let Some(m) = &rolling {
+            // The rate correction under the given rate's prior, after the lens prior.
+            let at = row + if prior { 4 } else { 0 };
+            for k in 0..6 {
+                let sigma = if k < 3 {
+                    m.sigma_velocity
+                } else {
+                    m.sigma_omega
+                };
+                r[at + k] = s.rate[k] / sigma;
+                j[(at + k, rate_col + k)] = 1.0 / sigma;
+            }
+        }
         if let (true, Some(p)) = (prior, &self.lens) {
             // r = U (x - mean) with U^T U the information: |r|^2 is the prior's chi-square.
             let u = p.information.cholesky()?.l().transpose();
@@ -259,11 +305,8 @@ impl Problem<'_> {
     }
 
     fn cols(&self) -> usize {
-        if self.lens.is_some() {
-            10
-        } else {
-            6
-        }
+        let pose_lens = if self.lens.is_some() { 10 } else { 6 };
+        pose_lens + if self.rolling.is_some() { 6 } else { 0 }
     }
 
     /// Levenberg-Marquardt from `start` (the lens from the prior's mean).
@@ -274,8 +317,10 @@ impl Problem<'_> {
             position: start.position,
             rotation: start.rotation,
             lens: self.lens.map(|p| p.mean).unwrap_or_else(Vector4::zeros),
+            rate: Vector6::zeros(),
         };
         let whiten = self.whitening()?;
+        let layout = (self.lens.is_some(), self.rolling.is_some());
         let (mut r, mut j) = self.evaluate(&s, np, prior, &whiten)?;
         let mut cost = r.norm_squared();
         let mut lambda = 1e-4;
@@ -297,7 +342,7 @@ impl Problem<'_> {
                     continue;
                 };
                 let step = -chol.solve(&g);
-                let trial = apply(&s, &step);
+                let trial = apply(&s, &step, layout);
                 if let Some((r2, j2)) = self.evaluate(&trial, np, prior, &whiten) {
                     let c2 = r2.norm_squared();
                     if c2 <= cost {
@@ -323,9 +368,20 @@ impl Problem<'_> {
         let cov_full = h.clone().try_inverse()?;
         let scale = (cost / dof as f64).max(1.0);
         let covariance: Matrix6<f64> = cov_full.fixed_view::<6, 6>(0, 0) * scale;
-        let conditional = h.fixed_view::<6, 6>(0, 0).into_owned().try_inverse()? * scale;
+        // Were the lens known exactly: the lens's rows and columns left out, the
+        // rate's (unknown either way) kept and marginalised.
+        let keep: Vec<usize> = (0..np)
+            .filter(|&k| !(prior && (6..10).contains(&k)))
+            .collect();
+        let hk = DMatrix::from_fn(keep.len(), keep.len(), |a, b| h[(keep[a], keep[b])]);
+        let conditional = hk.try_inverse()?.fixed_view::<6, 6>(0, 0).into_owned() * scale;
         let lens = prior.then(|| (s.lens, cov_full.fixed_view::<4, 4>(6, 6) * scale));
-        let data_rows = r.len() - if prior { 4 } else { 0 };
+        let data_rows =
+            r.len() - if prior { 4 } else { 0 } - if self.rolling.is_some() { 6 } else { 0 };
+        let rate = self.rolling.map(|m| crate::motion::Rate {
+            velocity: m.rate.velocity + Vector3::new(s.rate[0], s.rate[1], s.rate[2]),
+            omega: m.rate.omega + Vector3::new(s.rate[3], s.rate[4], s.rate[5]),
+        });
         Some(FitResult {
             lens,
             pose: Pose::new(s.position, s.rotation),
@@ -336,6 +392,7 @@ impl Problem<'_> {
             conditional,
             residuals: r.iter().take(data_rows).copied().collect(),
             iterations,
+            rate,
         })
     }
 
@@ -345,6 +402,7 @@ impl Problem<'_> {
             position: pose.position,
             rotation: pose.rotation,
             lens: Vector4::zeros(),
+            rate: Vector6::zeros(),
         };
         let (r, j) = self.evaluate(&s, 10, false, &self.whitening()?)?;
         let h = j.transpose() * &j;
@@ -366,14 +424,22 @@ impl Problem<'_> {
     }
 }
 
-fn apply(s: &State, step: &DVector<f64>) -> State {
+/// The state moved by a step whose columns are the pose's, then the lens's (when
+/// `lens`), then the rate correction's (when `rate`).
+fn apply(s: &State, step: &DVector<f64>, (lens, rate): (bool, bool)) -> State {
     let w = Vector3::new(step[3], step[4], step[5]);
     let mut out = *s;
     out.position += Vector3::new(step[0], step[1], step[2]);
     out.rotation = s.rotation * UnitQuaternion::from_scaled_axis(w);
-    if step.len() > 6 {
+    if lens {
         for k in 0..4 {
             out.lens[k] += step[6 + k];
+        }
+    }
+    if rate {
+        let first = if lens { 10 } else { 6 };
+        for k in 0..6 {
+            out.rate[k] += step[first + k];
         }
     }
     out
@@ -409,175 +475,5 @@ pub fn wrap(a: f64) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::super::lens::LensSigma;
-    use super::*;
-    use crate::target::Target;
-
-    /// The fit problem with the lens held at `file`, whose rays the windows carry.
-    fn held<'a>(
-        file: &'a Camera,
-        strips: &'a [StripModel],
-        lights: &'a [LightObs],
-        windows: &'a [WindowPhase],
-        measured: &'a [f64],
-    ) -> Problem<'a> {
-        Problem {
-            base_camera: file,
-            strips,
-            lights,
-            windows,
-            measured,
-            lens: None,
-            table_rays: true,
-        }
-    }
-
-    /// Lights and window phases exactly as a camera `true_offsets` away from the file
-    /// sees them from `pose`, expressed in the file camera's pixels.
-    fn observe(true_offsets: Vector4<f64>, pose: &Pose) -> (Vec<LightObs>, Vec<WindowPhase>) {
-        let file = Camera::default_eyecam();
-        let cam = with_offsets(&file, &true_offsets).unwrap();
-        let target = Target::default_thesis();
-        let lights = target
-            .light_positions()
-            .iter()
-            .map(|p| {
-                let t = Vector3::new(p.x, p.y, 0.0);
-                LightObs {
-                    target: t,
-                    pixel: cam.project(&pose.target_to_camera(&t)).unwrap(),
-                    sigma: 0.05,
-                }
-            })
-            .collect();
-        let mut windows = Vec::new();
-        for (i, s) in StripModel::of_target(&target).iter().enumerate() {
-            for k in 0..8 {
-                let along = s.start + (s.end - s.start) * (k as f64 + 0.5) / 8.0;
-                let q = s.point(along, 0.5 * (s.band[0] + s.band[1]));
-                let px = cam
-                    .project(&pose.target_to_camera(&Vector3::new(q.x, q.y, 0.0)))
-                    .unwrap();
-                let n = cam.pixel_to_normalized(px);
-                let phase = s
-                    .phase(&(pose.rotation * Vector3::new(n.x, n.y, 1.0)))
-                    .unwrap();
-                windows.push(WindowPhase {
-                    strip: i,
-                    ray: file.pixel_to_normalized(px),
-                    pixel: px,
-                    predicted: phase,
-                    residual: 0.0,
-                    sigma: 0.02,
-                    amplitude: 500.0,
-                    count: 100,
-                    along,
-                    leak: 0.0,
-                    leak_vec: [0.0; crate::moire::demod::NC],
-                    noise: 0.02,
-                });
-            }
-        }
-        (lights, windows)
-    }
-
-    #[test]
-    fn a_lens_off_by_a_percent_is_recovered_and_its_evidence_points_at_it() {
-        let truth = Pose::from_rpy(Vector3::new(0.1, 0.13, 0.42), 0.06, -0.04, 0.2);
-        let offsets = Vector4::new(-0.0099, -3.5, 2.4, 0.0028);
-        let (lights, windows) = observe(offsets, &truth);
-        let file = Camera::default_eyecam();
-        let strips = StripModel::of_target(&Target::default_thesis());
-        let measured: Vec<f64> = windows.iter().map(|w| w.predicted).collect();
-        let tolerance = LensSigma {
-            focal: 0.02,
-            centre_px: 8.0,
-            k1: 0.01,
-        };
-        let mut problem = held(&file, &strips, &lights, &windows, &measured);
-        let start = Pose::from_rpy(Vector3::new(0.101, 0.129, 0.424), 0.062, -0.041, 0.2);
-        // Held to the file, the fit is millimetres off and its residuals show it.
-        let held = problem.solve(&start, 30).unwrap();
-        assert!((held.pose.position - truth.position).norm() > 1e-3);
-        assert!(held.chi2 > 100.0, "{}", held.chi2);
-        // The frame's lens evidence, one Gauss-Newton step from the file, points at
-        // the true lens.
-        let ev = problem.lens_evidence(&held.pose).unwrap();
-        let step = -(ev.information + tolerance.information())
-            .cholesky()
-            .unwrap()
-            .solve(&ev.gradient);
-        let tol = [2e-4, 0.3, 0.3, 3e-4];
-        for k in 0..4 {
-            assert!((step[k] - offsets[k]).abs() < 3.0 * tol[k], "{k}: {step}");
-        }
-        // Freed under the tolerance, the fit finds the lens and the pose.
-        problem.lens = Some(LensPrior {
-            mean: Vector4::zeros(),
-            information: tolerance.information(),
-        });
-        let free = problem.solve(&held.pose, 30).unwrap();
-        let (found, _) = free.lens.unwrap();
-        for k in 0..4 {
-            assert!((found[k] - offsets[k]).abs() < tol[k], "{k}: {found}");
-        }
-        let dp = (free.pose.position - truth.position).norm();
-        assert!(dp < 5e-5, "{dp}");
-        // The principal point trades with the attitude: angles as good as it is found.
-        assert!(
-            free.pose.angle_to(&truth) < 5e-4,
-            "{}",
-            free.pose.angle_to(&truth)
-        );
-        assert!(free.chi2 < 1.0, "{}", free.chi2);
-    }
-    #[test]
-    fn correlated_leak_gives_the_exact_chi_square() {
-        // Strip 2's eight windows all carry a common offset of 0.3 rad, as a term that
-        // shifts the whole strip would leave, and a leak pattern that says exactly that
-        // (0.3 rad, common to them). Everything else is exact.
-        let pose = Pose::from_rpy(Vector3::new(0.1, 0.14, 0.5), 0.02, -0.01, 0.3);
-        let (lights, mut windows) = observe(Vector4::zeros(), &pose);
-        let mut measured: Vec<f64> = windows.iter().map(|w| w.predicted).collect();
-        for (w, m) in windows.iter_mut().zip(&mut measured) {
-            if w.strip == 2 {
-                w.leak_vec[0] = 0.3;
-                *m += 0.3;
-            }
-        }
-        let file = Camera::default_eyecam();
-        let strips = StripModel::of_target(&Target::default_thesis());
-        let problem = held(&file, &strips, &lights, &windows, &measured);
-        let state = State {
-            position: pose.position,
-            rotation: pose.rotation,
-            lens: Vector4::zeros(),
-        };
-        let chi2 = |p: &Problem| {
-            let w = p.whitening().unwrap();
-            p.evaluate(&state, 0, false, &w).unwrap().0.norm_squared()
-        };
-        // Under C = 0.02^2 I + 0.3^2 1 1^T the offset's chi-square is
-        // n 0.3^2 / (0.02^2 + n 0.3^2) (Sherman-Morrison on the ones), n = 8.
-        let expected = 8.0 * 0.09 / (0.0004 + 8.0 * 0.09);
-        assert!(
-            (chi2(&problem) - expected).abs() < 1e-6,
-            "{}",
-            chi2(&problem)
-        );
-        // Without the pattern the same offset costs 8 (0.3 / 0.02)^2 = 1800.
-        let plain: Vec<WindowPhase> = windows
-            .iter()
-            .map(|w| WindowPhase {
-                leak_vec: [0.0; NC],
-                ..*w
-            })
-            .collect();
-        let problem = Problem {
-            windows: &plain,
-            ..problem
-        };
-        assert!((chi2(&problem) - 1800.0).abs() < 1e-6);
-    }
-}
+#[path = "fit_tests.rs"]
+mod tests;

@@ -17,12 +17,13 @@
 //! - [`lens`]: lens offsets as fit parameters; [`fit`]: the joint LM;
 //! - [`learn`]: the lens belief; [`integers`]: the ladder;
 //! - [`quality`]: the checks and gates a fit passes;
-//! - [`solver`]: the per-frame sequence and the acquisition state.
+//! - [`config`]: the thresholds; [`solver`]: the per-frame sequence and the acquisition state.
 
 // `!(x > limit)` is how this code rejects NaN along with out-of-range values, on purpose.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod alias;
+pub mod config;
 pub mod demod;
 pub mod fit;
 pub mod footprint;

@@ -18,10 +18,11 @@
 //! moved less than pi since the previous fix (so frame-to-frame unwrapping agrees with
 //! the ladder) are `Tracked`.
 
+pub use super::config::MoireConfig;
 use super::demod::{demodulate, DemodSettings, WindowPhase, NC};
 use super::fit::{FitResult, LensEvidence, LightObs, Problem};
 use super::integers::check_strip;
-use super::learn::{evidence, LensBelief, LensConfig};
+use super::learn::{evidence, LensBelief};
 use super::lens::LensPrior;
 use super::model::StripModel;
 use super::quality::{check_final, gate, light_noise, LIGHT_DISAGREEMENT};
@@ -29,88 +30,11 @@ use super::rays::RayTable;
 use super::scatter::widen_for_contamination;
 use crate::camera::Camera;
 use crate::estimate::{Estimate, Fix, IntegerSource, Reason};
+use crate::motion::RowMotion;
 use crate::observation::Observation;
 use crate::pose::Pose;
 use crate::target::{Pitch, Target};
 use nalgebra::{Matrix6, Vector3};
-
-/// Thresholds and options of the solver.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MoireConfig {
-    /// Strip margin while the pose is still the seed's, m (covers its error).
-    pub seed_margin: f64,
-    /// Strip margin once refined, m, on top of 0.75 of a block's footprint.
-    pub margin: f64,
-    /// Floor of the light centroid noise, px.
-    pub light_sigma_floor_px: f64,
-    /// Floor of a window's phase noise, rad.
-    pub phase_sigma_floor: f64,
-    /// Fit and remove the rulings' predicted folded terms, one amplitude per term and
-    /// strip (`DemodSettings::nuisance`); off, their predicted leakage is only
-    /// accounted for in the windows' sigmas.
-    pub fit_rulings: bool,
-    /// Weight of the predicted ruling leakage in a window's phase sigma (0: ignored).
-    pub leak_scale: f64,
-    /// The joint fit takes the leakage as the pattern it is over a strip's windows (a
-    /// correlated covariance) instead of inflating every window by all of it.
-    pub correlated_leak: bool,
-    /// How the camera file is trusted, tested and learnt from the frames.
-    pub lens: LensConfig,
-    /// Largest fine-strip mean residual against the lights + coarse prediction, rad.
-    pub fine_limit: f64,
-    /// Largest coarse-strip mean residual against the seed's prediction, rad.
-    pub coarse_limit: f64,
-    /// Largest RMS light reprojection error of the final fit, px.
-    pub max_lights_rms_px: f64,
-    /// Largest mean squared normalised residual of a strip in the final fit.
-    pub max_strip_chi2: f64,
-    /// Largest one-sigma position (m) given as a fix, the lens's uncertainty included.
-    pub max_sigma_position: f64,
-    /// Largest one-sigma roll/pitch and yaw (rad) the frame's own fringes allow.
-    pub max_sigma_tilt: f64,
-    pub max_sigma_yaw: f64,
-    /// Largest one-sigma angle (rad) with the lens's uncertainty included (a principal
-    /// point a pixel or two off tilts the camera frame by a tenth of a degree).
-    pub max_sigma_angle_lens: f64,
-    /// Frames further apart than this are not tracked, ns.
-    pub track_gap_ns: u64,
-    /// Demodulate the fine strips again against the joint fit's pose and refit, when
-    /// some window's leak exceeds `redemodulate_leak` (rad): without ruling terms that
-    /// could move a window, the second pass would measure the same phases.
-    pub redemodulate: bool,
-    pub redemodulate_leak: f64,
-    /// A lens-test chi-square that by itself proves the camera file off. Measured: a
-    /// file a percent off gives 600 to 3200 at 0.3-0.5 m; a right file, through what
-    /// the alias model misses, at most 26.5 over 2300 frames of six render sets.
-    pub decisive_lens_chi2: f64,
-}
-
-impl Default for MoireConfig {
-    fn default() -> Self {
-        MoireConfig {
-            seed_margin: 0.004,
-            margin: 0.001,
-            light_sigma_floor_px: 0.03,
-            phase_sigma_floor: 0.005,
-            lens: LensConfig::default(),
-            fit_rulings: true,
-            leak_scale: 1.0,
-            correlated_leak: true,
-            fine_limit: 2.0,
-            coarse_limit: 1.2,
-            max_lights_rms_px: 1.0,
-            max_strip_chi2: 16.0,
-            max_sigma_position: 0.25e-3,
-            max_sigma_tilt: 0.015f64.to_radians(),
-            max_sigma_yaw: 0.025f64.to_radians(),
-            max_sigma_angle_lens: 0.15f64.to_radians(),
-            track_gap_ns: 250_000_000,
-            redemodulate: true,
-            redemodulate_leak: 0.005,
-            decisive_lens_chi2: 100.0,
-        }
-    }
-}
 
 /// The fit a frame's pose comes from, with what the lens test found.
 struct Final {
@@ -142,6 +66,9 @@ pub struct FrameReport {
     pub lens_contradiction: f64,
     /// True when the lens test freed the lens for this frame.
     pub lens_freed: bool,
+    /// The fit passed the integer and residual checks (its pose is consistent, even
+    /// if a precision gate then refused it): good enough to follow the motion by.
+    pub consistent: bool,
 }
 
 /// The exact joint fit of lights and fringes (see the module docs).
@@ -161,6 +88,8 @@ pub struct MoireSolver {
     /// True when the previous frame gave no fix (or there was none yet).
     lost: bool,
     report: FrameReport,
+    /// The frame's rolling-shutter motion, if it has one (for the joint fit).
+    motion: Option<RowMotion>,
     /// The camera the last fix was made with.
     fix_camera: Camera,
 }
@@ -185,6 +114,7 @@ impl MoireSolver {
             track: None,
             lost: true,
             report: FrameReport::default(),
+            motion: None,
         }
     }
 
@@ -231,6 +161,7 @@ impl MoireSolver {
     /// Solves one frame. `reference` seeds the integers only on (re-)acquisition.
     pub fn solve(&mut self, obs: &Observation, reference: Option<&Pose>) -> Estimate {
         self.report = FrameReport::default();
+        self.motion = obs.motion;
         let acquiring = self.lost || self.track.is_none();
         let result = self.solve_frame(obs, reference.filter(|_| acquiring));
         match result {
@@ -281,6 +212,7 @@ impl MoireSolver {
             third_harmonic: true,
             nuisance: self.config.fit_rulings,
             terms,
+            motion: obs.motion,
         };
         let cam = &self.table_camera;
         let mut out = Vec::new();
@@ -335,6 +267,7 @@ impl MoireSolver {
             windows,
             measured,
             lens,
+            rolling: self.motion,
         }
     }
 
@@ -494,6 +427,7 @@ impl MoireSolver {
             fit: Some(fit.clone()),
             lens_contradiction: contradiction,
             lens_freed: freed,
+            consistent: checked.is_ok(),
         };
         checked?;
         // The integers are settled and the fit is consistent: what this frame says
@@ -505,7 +439,23 @@ impl MoireSolver {
                 self.table_camera = self.lens.working().clone();
             }
         }
-        let uncertainty = gate(&self.config, &fit, &total)?;
+        let config = match self.motion {
+            Some(_) => MoireConfig {
+                max_sigma_tilt: self.config.max_sigma_tilt_moving,
+                ..self.config
+            },
+            None => self.config,
+        };
+        let uncertainty = gate(&config, &fit, &total)?;
+        // A rate the frame moved far beyond its prior says the prior was wrong, and the
+        // middle row's pose, extrapolated with it, cannot be trusted to its sigma.
+        if let (Some(m), Some(rate)) = (self.motion, fit.rate) {
+            let dv = (rate.velocity - m.rate.velocity).norm() / m.sigma_velocity;
+            let dw = (rate.omega - m.rate.omega).norm() / m.sigma_omega;
+            if dv.max(dw) > self.config.max_rate_correction {
+                return Err(Reason::WeakFringes);
+            }
+        }
         // One frame contradicting the camera file barely is no proof that the file is
         // off (a ruling term the model misses can mimic a lens error). Until the belief
         // has adopted a lens of its own, a frame that freed the lens on a contradiction
@@ -553,7 +503,10 @@ impl MoireSolver {
         );
         let contradiction =
             evidence.map_or(f64::INFINITY, |(ev, s)| self.lens.contradiction(&ev, s));
-        let freed = !(contradiction <= self.config.lens.frame_chi2);
+        // A frame taken while moving through a rolling shutter neither frees nor teaches
+        // the lens: what its rate misses would pass for a lens error.
+        let moving = self.motion.is_some();
+        let freed = !moving && !(contradiction <= self.config.lens.frame_chi2);
         let (fit, total) = if freed {
             // This frame says the lens in use is off: its pose must come from a fit
             // that frees the lens under what is known of it, uncertainty included.
@@ -577,7 +530,7 @@ impl MoireSolver {
             total,
             contradiction,
             freed,
-            evidence,
+            evidence: evidence.filter(|_| !moving),
         })
     }
 }
