@@ -8,6 +8,7 @@ use anyhow::Context;
 use shm_config::{Bus, SourceConfig, SystemConfig};
 
 use crate::binaries;
+use crate::claim::Claim;
 use crate::collector::Collector;
 use crate::supervisor::{Role, Spec, Stop, Supervisor};
 
@@ -29,23 +30,33 @@ pub struct Outcome {
     pub collector: Collector,
     pub restarts: u32,
     pub interrupted: bool,
+    /// The set ended because a child failed: which, and why (see
+    /// [`Supervisor::failure`]).
+    pub failure: Option<String>,
 }
 
-/// Writes the effective config where every child reads it (so all agree).
-fn write_effective(cfg: &SystemConfig) -> anyhow::Result<PathBuf> {
-    let mut cfg = cfg.clone();
-    // Children read it from the temp dir: no path may stay relative.
-    if let Ok(cwd) = std::env::current_dir() {
-        cfg.resolve_paths(&cwd);
+/// The effective config every child reads (so all agree), removed on drop: on
+/// every way out of [`run`], not only the normal one.
+struct EffectiveConfig(PathBuf);
+
+impl EffectiveConfig {
+    fn write(cfg: &SystemConfig) -> anyhow::Result<Self> {
+        let mut cfg = cfg.clone();
+        // Children read it from the temp dir: no path may stay relative.
+        if let Ok(cwd) = std::env::current_dir() {
+            cfg.resolve_paths(&cwd);
+        }
+        let path = crate::claim::config_path(&cfg.prefix(), std::process::id());
+        std::fs::write(&path, cfg.to_toml_string())
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(Self(path))
     }
-    let path = std::env::temp_dir().join(format!(
-        "groundstation-{}-{}.toml",
-        cfg.prefix,
-        std::process::id()
-    ));
-    std::fs::write(&path, cfg.to_toml_string())
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(path)
+}
+
+impl Drop for EffectiveConfig {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// The publisher process of the config's frame source: `replay` for recordings (a
@@ -167,11 +178,19 @@ fn record_spec(
 }
 
 /// Runs the set until its source finishes, a process is given up on, or SIGINT/SIGTERM.
-pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> {
+/// `claim` is the held claim on the config's prefix (see [`crate::claim`]).
+pub fn run(cfg: &SystemConfig, opts: &LaunchOptions, claim: &Claim) -> anyhow::Result<Outcome> {
     let prefix = cfg.prefix();
-    // Leftovers of an earlier set with this prefix that was killed.
+    // Leftovers of an earlier set with this prefix that was killed: its dead nodes
+    // (the launcher's, at least) and its effective config. The claim guarantees no
+    // launcher of the prefix is alive to own them.
     shm_config::bus::cleanup_dead_nodes(&prefix)?;
-    // Observers (a monitor, a test) may attach first; a second set may not.
+    let stale = claim.remove_stale_configs();
+    if stale > 0 {
+        eprintln!("groundstation: removed {stale} config(s) of a killed launcher of `{prefix}`");
+    }
+    // Observers (a monitor, a test) may attach first; a set's process started by
+    // hand (not by a launcher, so without a claim) may not.
     let running: Vec<_> = shm_config::bus::alive_nodes(&prefix)?
         .into_iter()
         .filter(|(name, _)| {
@@ -193,61 +212,52 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
             "a process set with prefix `{prefix}` is already running ({running:?}); pick another --prefix"
         );
     }
-    let cfg_path = write_effective(cfg)?;
+    let effective = EffectiveConfig::write(cfg)?;
+    let cfg_path = effective.0.clone();
     let with_cfg = |sub: &[&str]| -> Vec<OsString> {
         let mut v: Vec<OsString> = sub.iter().map(OsString::from).collect();
         v.extend(["--config".into(), cfg_path.clone().into_os_string()]);
         v.extend(["--prefix".into(), OsString::from(prefix.as_str())]);
         v
     };
-    let programs = source_spec(cfg, &cfg_path).and_then(|source| {
-        Ok((
-            source,
-            binaries::require("estimator")?,
-            loop_specs(cfg, &with_cfg)?,
-            record_spec(opts.record.as_deref(), &with_cfg)?,
-        ))
-    });
-    let (source, estimator, loop_procs, recorder) = match programs {
-        Ok(p) => p,
-        Err(e) => {
-            let _ = std::fs::remove_file(&cfg_path);
-            return Err(e);
-        }
-    };
+    let source = source_spec(cfg, &cfg_path)?;
+    let estimator = binaries::require("estimator")?;
+    let loop_procs = loop_specs(cfg, &with_cfg)?;
+    let recorder = record_spec(opts.record.as_deref(), &with_cfg)?;
     let bus = Bus::new(&prefix, &cfg.services, "launcher")?;
     let mut collector = Collector::new(&bus)?;
     let mut sup = Supervisor::new(&cfg.supervisor, &prefix);
-    sup.start(Spec {
+    let mut specs = vec![Spec {
         name: "estimator".into(),
         program: estimator,
         args: with_cfg(&["run"]),
         role: Role::Service,
-    })?;
+    }];
     if cfg.monitor.enabled || opts.monitor {
         match binaries::optional("perf") {
-            Some(perf) => sup.start(Spec {
+            Some(perf) => specs.push(Spec {
                 name: "monitor".into(),
                 program: perf,
                 args: with_cfg(&["monitor"]),
                 role: Role::Service,
-            })?,
+            }),
             None => eprintln!("groundstation: `perf` not built; running without the monitor"),
         }
     }
     // Before the source, so the recording starts with the first frame.
-    if let Some(spec) = recorder {
-        sup.start(spec)?;
-    }
+    specs.extend(recorder);
     let (vehicle, others): (Vec<Spec>, Vec<Spec>) =
         loop_procs.into_iter().partition(|s| s.name == "vehicle");
-    for spec in others {
-        sup.start(spec)?;
-    }
-    sup.start(source)?;
+    specs.extend(others);
+    specs.push(source);
     // The vehicle last: its flight clock starts when it does, with the others up.
-    for spec in vehicle {
-        sup.start(spec)?;
+    specs.extend(vehicle);
+    for spec in specs {
+        if let Err(e) = sup.start(spec) {
+            // Not half a set: stop what started.
+            sup.shutdown();
+            return Err(e);
+        }
     }
     eprintln!(
         "groundstation: process set `{prefix}` up ({}): {:?}",
@@ -279,12 +289,12 @@ pub fn run(cfg: &SystemConfig, opts: &LaunchOptions) -> anyhow::Result<Outcome> 
     }
     sup.shutdown();
     collector.drain();
-    let restarts = sup.restarts;
-    let _ = std::fs::remove_file(&cfg_path);
+    drop(effective);
     let outcome = Outcome {
         collector,
-        restarts,
+        restarts: sup.restarts,
         interrupted,
+        failure: sup.failure.take(),
     };
     drop(bus);
     Ok(outcome)
@@ -315,8 +325,10 @@ pub fn clean(cfg: &SystemConfig) -> anyhow::Result<usize> {
         .count())
 }
 
-/// Runs the set, prints the summary (when asked) and removes what the set left in
-/// shared memory.
+/// Claims the prefix, runs the set, prints the summary (when asked) and removes what
+/// the set left in shared memory. A set that ended because a child failed is an
+/// error naming the child and why (the launcher then exits non-zero); one stopped by
+/// SIGINT/SIGTERM or whose source finished is not.
 pub fn run_and_report(
     cfg: &SystemConfig,
     summary: bool,
@@ -329,8 +341,12 @@ pub fn run_and_report(
         stop_after,
         record,
     };
-    let outcome = run(cfg, &opts)?;
-    if summary {
+    // Before anything starts, and held until the set's files are gone.
+    let claim = Claim::take(&cfg.prefix())?;
+    let outcome = run(cfg, &opts, &claim)?;
+    // A set that failed before any pose has nothing to sum up.
+    let nothing = outcome.failure.is_some() && outcome.collector.poses.is_empty();
+    if summary && !nothing {
         let c = &outcome.collector;
         println!("{}", crate::summary::render(&c.poses, &c.references));
         if !c.modes.is_empty() {
@@ -344,10 +360,15 @@ pub fn run_and_report(
         println!("restarts: {}", outcome.restarts);
     }
     let interrupted = outcome.interrupted;
+    let failure = outcome.failure.clone();
     drop(outcome);
     let left = clean(cfg)?;
     if left > 0 {
         eprintln!("groundstation: removed {left} leftover shared-memory files");
+    }
+    drop(claim);
+    if let Some(failure) = failure {
+        anyhow::bail!("{failure}");
     }
     if interrupted {
         eprintln!("groundstation: stopped");
@@ -357,6 +378,9 @@ pub fn run_and_report(
 
 /// `groundstation clean`: removes the dead nodes and files of a set that was killed.
 pub fn clean_killed(prefix: &shm_config::Prefix) -> anyhow::Result<()> {
+    // Refused while a launcher runs the set; its killed predecessor's config goes too.
+    let claim = Claim::take(prefix)?;
+    claim.remove_stale_configs();
     let cleaned = shm_config::bus::cleanup_dead_nodes(prefix)?;
     if cleaned.alive > 0 {
         anyhow::bail!(

@@ -4,9 +4,11 @@
 //! processes), and stops it cleanly on Ctrl-C or SIGTERM.
 
 mod binaries;
+mod claim;
 mod collector;
 mod demo;
 mod launch;
+mod output;
 mod summary;
 mod supervisor;
 
