@@ -13,8 +13,10 @@ use crate::names::Prefix;
 
 pub mod bridge;
 pub mod flight;
+mod services;
 pub use bridge::{BridgeConfig, GpsInput, GpsLink, MocapInput, Placement};
 pub use flight::{ControllerProcess, MavlinkOutput, VehicleProcess};
+pub use services::ServiceLimits;
 
 /// The config `groundstation demo` and the tests start from (no paths in it).
 pub const EMBEDDED_DEFAULT: &str = include_str!("default.toml");
@@ -99,38 +101,6 @@ fn default_prefix() -> String {
     crate::names::DEFAULT_PREFIX.to_string()
 }
 
-/// Sizes and queue depths of the services (the QoS every process opens them with).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ServiceLimits {
-    /// Largest frame payload, bytes (640 x 480 RGB8 = 921600).
-    pub max_frame_bytes: usize,
-    /// Frames a late subscriber gets on connecting (0: only new frames).
-    pub frame_history: usize,
-    /// Frames queued per subscriber; the oldest is overwritten when full, so a slow
-    /// subscriber never blocks the source.
-    pub frame_subscriber_buffer: usize,
-    /// Poses, references and commands queued per subscriber.
-    pub message_subscriber_buffer: usize,
-    /// Most subscribers of one service (estimator, monitor, recorder, tools).
-    pub max_subscribers: usize,
-    /// Most publishers of one service.
-    pub max_publishers: usize,
-}
-
-impl Default for ServiceLimits {
-    fn default() -> Self {
-        Self {
-            max_frame_bytes: 640 * 480 * 3,
-            frame_history: 0,
-            frame_subscriber_buffer: 4,
-            message_subscriber_buffer: 256,
-            max_subscribers: 8,
-            max_publishers: 2,
-        }
-    }
-}
-
 /// Camera and target files; absent means the estimator's embedded defaults
 /// (eyecam 640x480, the thesis target).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -138,6 +108,11 @@ impl Default for ServiceLimits {
 pub struct Calibration {
     pub camera: Option<PathBuf>,
     pub target: Option<PathBuf>,
+    /// The camera's rolling-shutter readout, first row to last, ms (0: a global
+    /// shutter): a property of the camera beside its calibration file
+    /// (CONVENTIONS.md, "Time of a frame").
+    #[serde(default)]
+    pub readout_ms: f64,
 }
 
 /// Where frames come from. The launcher starts the matching publisher process:
@@ -403,37 +378,12 @@ impl SystemConfig {
             why,
         };
         Prefix::new(&self.prefix).map_err(|e| bad("prefix", e.why.to_string()))?;
-        let s = &self.services;
-        if s.max_frame_bytes == 0 || s.max_frame_bytes > 64 << 20 {
+        self.services.validate(&bad)?;
+        let readout = self.calibration.readout_ms;
+        if !(readout.is_finite() && (0.0..=200.0).contains(&readout)) {
             return Err(bad(
-                "services.max_frame_bytes",
-                format!("must be 1..=67108864, got {}", s.max_frame_bytes),
-            ));
-        }
-        let positive = [
-            (
-                "services.frame_subscriber_buffer",
-                s.frame_subscriber_buffer,
-            ),
-            (
-                "services.message_subscriber_buffer",
-                s.message_subscriber_buffer,
-            ),
-            ("services.max_subscribers", s.max_subscribers),
-            ("services.max_publishers", s.max_publishers),
-        ];
-        for (key, v) in positive {
-            if v == 0 || v > 4096 {
-                return Err(bad(key, format!("must be 1..=4096, got {v}")));
-            }
-        }
-        if s.frame_history > s.frame_subscriber_buffer {
-            return Err(bad(
-                "services.frame_history",
-                format!(
-                    "({}) cannot exceed services.frame_subscriber_buffer ({})",
-                    s.frame_history, s.frame_subscriber_buffer
-                ),
+                "calibration.readout_ms",
+                format!("must be 0 (a global shutter) to 200 ms, got {readout}"),
             ));
         }
         let fps_ok = |f: f64| f.is_finite() && f > 0.0 && f <= 10_000.0;
@@ -518,12 +468,12 @@ impl SystemConfig {
                 }
                 // Published converted to RGB8, whatever the camera sends.
                 let bytes = (*width as usize) * (*height as usize) * 3;
-                if *width == 0 || *height == 0 || bytes > s.max_frame_bytes {
+                if *width == 0 || *height == 0 || bytes > self.services.max_frame_bytes {
                     return Err(bad(
                         "source.width",
                         format!(
                             "{width}x{height} RGB8 needs {bytes} bytes, services.max_frame_bytes is {}",
-                            s.max_frame_bytes
+                            self.services.max_frame_bytes
                         ),
                     ));
                 }

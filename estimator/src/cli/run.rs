@@ -78,6 +78,7 @@ fn setup(args: Args) -> anyhow::Result<Setup> {
     let prefix = args.prefix.unwrap_or_else(|| cfg.prefix());
     let settings = process::Settings {
         method,
+        readout_s: cfg.calibration.readout_ms * 1e-3,
         use_reference: cfg.estimator.use_reference,
         reference_max_age_ns: cfg.estimator.reference_max_age_ns,
         max_poses: args.max_poses,

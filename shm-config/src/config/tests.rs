@@ -16,6 +16,10 @@ fn minimal_config_gets_the_documented_defaults() {
     assert_eq!(c.prefix, "gs");
     assert_eq!(c.services.max_frame_bytes, 921_600);
     assert_eq!(c.estimator.method, "moire");
+    assert_eq!(
+        c.calibration.readout_ms, 0.0,
+        "a global shutter unless told"
+    );
     match c.source {
         SourceConfig::Replay {
             fps,
@@ -94,6 +98,14 @@ fn bad_values_are_errors_naming_the_key() {
         (
             format!("{MINIMAL}[estimator]\nmethod = \"magic\"\n"),
             "estimator.method",
+        ),
+        (
+            format!("{MINIMAL}[calibration]\nreadout_ms = -3.0\n"),
+            "calibration.readout_ms",
+        ),
+        (
+            format!("{MINIMAL}[calibration]\nreadout_ms = 500.0\n"),
+            "calibration.readout_ms",
         ),
         (
             "[source]\nkind = \"v4l\"\ndevice = \"/dev/video0\"\nwidth = 640\nheight = 480\npixel_format = \"rgb\"\n"

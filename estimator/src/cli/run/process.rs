@@ -14,6 +14,8 @@ use super::references::References;
 /// What the process was told.
 pub struct Settings {
     pub method: Method,
+    /// The camera's rolling-shutter readout, s (0: global).
+    pub readout_s: f64,
     pub use_reference: bool,
     pub reference_max_age_ns: u64,
     pub max_poses: Option<u64>,
@@ -61,8 +63,11 @@ pub fn run(
         .create()
         .map_err(|e| anyhow::anyhow!("creating the reference subscriber: {e:?}"))?;
 
-    let mut estimator =
-        Estimator::new(camera, target, settings.method, EstimatorOptions::default());
+    let options = EstimatorOptions {
+        readout_s: settings.readout_s,
+        ..EstimatorOptions::default()
+    };
+    let mut estimator = Estimator::new(camera, target, settings.method, options);
     let mut references = References::default();
     let mut stats = Stats::default();
     let mut last_sequence: Option<u64> = None;
