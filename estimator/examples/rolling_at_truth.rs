@@ -30,6 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut by_truth = Estimator::new(camera.clone(), target.clone(), Method::Moire, options);
     let mut by_track = Estimator::new(camera.clone(), target.clone(), Method::Moire, options);
     let (mut valid, mut valid_track, mut emax, mut emax_track) = (0, 0, [0f64; 6], [0f64; 6]);
+    let mut times: Vec<f64> = Vec::new();
     let (mut sq, mut n, mut found, mut max) = (0.0, 0f64, 0, 0f64);
     let frames = list_frames(dir)?;
     for (i, (_, path)) in frames.iter().enumerate() {
@@ -60,7 +61,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 *m = m.max(v.abs());
             }
         };
-        match by_truth.estimate_moving(&img.view()?, t.t_ns, None, &motion) {
+        let started = std::time::Instant::now();
+        let got_truth = by_truth.estimate_moving(&img.view()?, t.t_ns, None, &motion);
+        times.push(started.elapsed().as_secs_f64() * 1e3);
+        match got_truth {
             Ok(fix) => {
                 valid += 1;
                 keep(&mut emax, &fix);
@@ -146,9 +150,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             e[5].to_degrees()
         )
     };
+    times.sort_by(f64::total_cmp);
+    let pct = |q: f64| {
+        times
+            .get(((times.len() as f64 - 1.0) * q).round() as usize)
+            .copied()
+    };
     println!(
-        "moire, motion from the truth: {valid} valid, {}",
-        line(emax)
+        "moire, motion from the truth: {valid} valid, {}; estimate median {:.3} ms, p99 {:.3} ms",
+        line(emax),
+        pct(0.5).unwrap_or(f64::NAN),
+        pct(0.99).unwrap_or(f64::NAN)
     );
     println!(
         "moire, motion from its track: {valid_track} valid, {}",
