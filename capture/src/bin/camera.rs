@@ -2,7 +2,8 @@
 //! device, RGB8 frames on the frame service). Needs the `v4l` cargo feature.
 
 use anyhow::Result;
-use capture::camera::{CameraFormat, CameraSettings};
+use capture::camera::controls::ControlSetting;
+use capture::camera::{CameraSettings, SettingsFlags};
 use clap::Parser;
 use shm_config::config::SystemConfig;
 use shm_config::names::Prefix;
@@ -15,7 +16,9 @@ use std::process::ExitCode;
     version,
     about = "Publish a V4L2 camera's frames (YUYV or MJPG, converted to RGB8) on the frame service.",
     after_help = "Settings come from the config's [source] (kind = \"v4l\") and flags override them.\n\
-        Examples:\n  camera --device /dev/video0 --width 640 --height 480 --fps 30 --format yuyv\n  \
+        Examples:\n  camera --list --device /dev/video0\n  \
+        camera --device /dev/video0 --width 640 --height 480 --fps 30 --format yuyv\n  \
+        camera --exposure-us 2000 --gain 16 --control power_line_frequency=1\n  \
         camera --config groundstation.toml --frames 300"
 )]
 struct Cli {
@@ -25,30 +28,49 @@ struct Cli {
     /// Process-set prefix (overrides the config's).
     #[arg(long)]
     prefix: Option<Prefix>,
-    #[arg(long)]
-    device: Option<PathBuf>,
-    #[arg(long)]
-    width: Option<u32>,
-    #[arg(long)]
-    height: Option<u32>,
-    #[arg(long)]
-    fps: Option<f64>,
-    /// Pixel format asked of the camera: yuyv or mjpg.
-    #[arg(long)]
-    format: Option<CameraFormat>,
-    /// Driver buffers (2..=32).
-    #[arg(long, default_value_t = 4)]
-    buffers: u32,
+    #[command(flatten)]
+    camera: SettingsFlags,
     /// Stop after this many frames.
     #[arg(long)]
     frames: Option<u64>,
     /// Stop after this many seconds.
     #[arg(long = "for", value_name = "SECONDS")]
     duration: Option<f64>,
+    /// Print the device's formats, sizes, rates and controls, and exit.
+    #[arg(long)]
+    list: bool,
+    /// A fixed exposure, microseconds (auto-exposure off): short, so the fringes do
+    /// not smear while the vehicle moves.
+    #[arg(long)]
+    exposure_us: Option<f64>,
+    /// A fixed gain, in the device's units (see --list).
+    #[arg(long)]
+    gain: Option<i64>,
+    /// Any control, NAME=VALUE as --list names it; repeatable.
+    #[arg(long = "control", value_name = "NAME=VALUE")]
+    controls: Vec<ControlSetting>,
 }
 
 fn main() -> ExitCode {
-    let opened = match setup(Cli::parse()) {
+    let cli = Cli::parse();
+    if cli.list {
+        let path = cli
+            .camera
+            .device
+            .clone()
+            .unwrap_or_else(|| "/dev/video0".into());
+        return match capture::camera::list_device(&path) {
+            Ok(text) => {
+                print!("{text}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("camera: {e}");
+                ExitCode::from(shm_config::EXIT_SETUP)
+            }
+        };
+    }
+    let opened = match setup(cli) {
         Ok(o) => o,
         Err(e) => {
             // A bad config or a missing device: restarting cannot help.
@@ -76,37 +98,13 @@ struct Opened {
     bus: shm_config::Bus,
 }
 
-/// The settings: the config's v4l source, each flag overriding its value.
-fn settings(cli: &Cli, cfg: &SystemConfig) -> Result<CameraSettings> {
-    let base = match CameraSettings::from_source(&cfg.source) {
-        Some(s) => s.map_err(anyhow::Error::msg)?,
-        None => CameraSettings {
-            device: "/dev/video0".into(),
-            width: 640,
-            height: 480,
-            fps: 30.0,
-            format: CameraFormat::Yuyv,
-            buffers: 4,
-        },
-    };
-    let s = CameraSettings {
-        device: cli.device.clone().unwrap_or(base.device),
-        width: cli.width.unwrap_or(base.width),
-        height: cli.height.unwrap_or(base.height),
-        fps: cli.fps.unwrap_or(base.fps),
-        format: cli.format.unwrap_or(base.format),
-        buffers: cli.buffers,
-    };
-    s.validate().map_err(anyhow::Error::msg)?;
-    Ok(s)
-}
-
 fn setup(cli: Cli) -> Result<Opened> {
     let cfg = match &cli.config {
         Some(p) => SystemConfig::load(p)?,
         None => SystemConfig::embedded_default(),
     };
-    let settings = settings(&cli, &cfg)?;
+    let settings = CameraSettings::from_source_and_flags(&cfg.source, &cli.camera)
+        .map_err(anyhow::Error::msg)?;
     let duration = match cli.duration {
         Some(v) if v.is_finite() && v > 0.0 && v < 1e7 => {
             Some(std::time::Duration::from_secs_f64(v))
@@ -115,7 +113,7 @@ fn setup(cli: Cli) -> Result<Opened> {
         None => None,
     };
     let prefix = cli.prefix.clone().unwrap_or_else(|| cfg.prefix());
-    let device = open_device(&settings)?;
+    let device = open_device(&settings, &cli)?;
     eprintln!(
         "camera: {} {} {}x{} -> process set `{prefix}`",
         settings.device.display(),
@@ -136,9 +134,22 @@ fn setup(cli: Cli) -> Result<Opened> {
 #[cfg(feature = "v4l")]
 type Device = capture::camera::device::OpenCamera;
 
+/// Opens the camera and sets the controls asked for, printing what the device took.
 #[cfg(feature = "v4l")]
-fn open_device(s: &CameraSettings) -> Result<Device> {
-    Ok(capture::camera::device::open(s)?)
+fn open_device(s: &CameraSettings, cli: &Cli) -> Result<Device> {
+    let (cam, set) = capture::camera::device_controls::open_with_controls(
+        s,
+        cli.exposure_us,
+        cli.gain,
+        &cli.controls,
+    )?;
+    for (name, now) in set {
+        eprintln!(
+            "camera: {name} = {}",
+            now.map_or("?".into(), |v| v.to_string())
+        );
+    }
+    Ok(cam)
 }
 
 #[cfg(feature = "v4l")]
@@ -163,7 +174,7 @@ fn stream(o: Opened) -> Result<()> {
 type Device = std::convert::Infallible;
 
 #[cfg(not(feature = "v4l"))]
-fn open_device(s: &CameraSettings) -> Result<Device> {
+fn open_device(s: &CameraSettings, _: &Cli) -> Result<Device> {
     anyhow::bail!(
         "this build has no V4L2 support, so {} cannot be opened: rebuild with \
          `cargo build -p capture --features v4l` (needs libclang-dev)",

@@ -53,6 +53,13 @@ pub struct OpenCamera {
     pub fps: f64,
 }
 
+impl OpenCamera {
+    /// The device, for its controls ([`super::device_controls`]).
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+}
+
 fn offers(dev: &Device) -> String {
     let Ok(formats) = dev.enum_formats() else {
         return "(the device lists no formats)".into();

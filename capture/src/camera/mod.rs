@@ -1,13 +1,17 @@
 //! The V4L2 camera as a frame source: settings, pixel conversions, frame publishing.
 //!
 //! Split so that everything but the device itself builds and is tested without a
-//! camera and without libclang: [`convert`] (YUYV/MJPG -> RGB8) and [`publish`] (a
-//! camera buffer -> a frame sample, converted in place) are always compiled; only
-//! [`device`] (opening, format negotiation, the mmap stream) needs the `v4l` feature.
+//! camera and without libclang: [`convert`] (YUYV/MJPG -> RGB8), [`publish`] (a
+//! camera buffer -> a frame sample, converted in place) and [`controls`] (exposure,
+//! gain and the `--list` text) are always compiled; only `device` (opening, format
+//! negotiation, the mmap stream) and `device_controls` need the `v4l` feature.
 
+pub mod controls;
 pub mod convert;
 #[cfg(feature = "v4l")]
 pub mod device;
+#[cfg(feature = "v4l")]
+pub mod device_controls;
 pub mod publish;
 
 use shm_config::config::SourceConfig;
@@ -66,7 +70,73 @@ pub struct CameraSettings {
     pub buffers: u32,
 }
 
+/// What `camera --list` prints for the device at `path` (formats, sizes, rates and
+/// controls), or why it cannot.
+pub fn list_device(path: &std::path::Path) -> Result<String, String> {
+    #[cfg(feature = "v4l")]
+    {
+        device_controls::list_text(path).map_err(|e| format!("{}: {e}", path.display()))
+    }
+    #[cfg(not(feature = "v4l"))]
+    {
+        Err(format!(
+            "this build has no V4L2 support, so {} cannot be listed: rebuild with \
+             `cargo build -p capture --features v4l` (needs libclang-dev)",
+            path.display()
+        ))
+    }
+}
+
+/// The camera's command-line flags: each one given overrides the config.
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+pub struct SettingsFlags {
+    /// The V4L2 device (default /dev/video0).
+    #[arg(long)]
+    pub device: Option<PathBuf>,
+    #[arg(long)]
+    pub width: Option<u32>,
+    #[arg(long)]
+    pub height: Option<u32>,
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Pixel format asked of the camera: yuyv or mjpg.
+    #[arg(long)]
+    pub format: Option<CameraFormat>,
+    /// Driver buffers (2..=32).
+    #[arg(long, default_value_t = 4)]
+    pub buffers: u32,
+}
+
 impl CameraSettings {
+    /// The config's v4l source (or 640x480 YUYV at 30 fps on /dev/video0 for another
+    /// kind), each field given in `flags` overriding it; validated.
+    pub fn from_source_and_flags(
+        source: &SourceConfig,
+        flags: &SettingsFlags,
+    ) -> Result<CameraSettings, String> {
+        let base = match CameraSettings::from_source(source) {
+            Some(s) => s?,
+            None => CameraSettings {
+                device: "/dev/video0".into(),
+                width: 640,
+                height: 480,
+                fps: 30.0,
+                format: CameraFormat::Yuyv,
+                buffers: 4,
+            },
+        };
+        let s = CameraSettings {
+            device: flags.device.clone().unwrap_or(base.device),
+            width: flags.width.unwrap_or(base.width),
+            height: flags.height.unwrap_or(base.height),
+            fps: flags.fps.unwrap_or(base.fps),
+            format: flags.format.unwrap_or(base.format),
+            buffers: flags.buffers,
+        };
+        s.validate()?;
+        Ok(s)
+    }
+
     /// The settings of a `kind = "v4l"` source config; `None` for another source kind.
     pub fn from_source(source: &SourceConfig) -> Option<Result<Self, String>> {
         match source {
