@@ -185,6 +185,7 @@ impl SynthSource {
         let seed = self.scenario.seed ^ frame.wrapping_mul(0x9e37_79b9_7f4a_7c15);
         let last = self.last.replace((frame, *pose));
         let (scenario, shutter) = (&self.scenario, self.scenario.shutter);
+        set_exposure(&mut self.renderer, scenario, frame);
         if !shutter.needs_motion() {
             self.renderer.render_into(pose, &fault, seed, out)?;
         } else if self.feed.is_none() && *pose == scenario.pose(frame) {
@@ -204,6 +205,24 @@ impl SynthSource {
             pose: *pose,
         })
     }
+}
+
+/// Gives the renderer frame `frame`'s exposure gains, each row's at its own time
+/// through the scenario's shutter (every row at the frame's time through a global
+/// one), or none.
+fn set_exposure(renderer: &mut Renderer, scenario: &Scenario, frame: u64) {
+    let Some(e) = &scenario.exposure else {
+        renderer.set_exposure(None);
+        return;
+    };
+    let (t, shutter) = (scenario.t_ns(frame) as f64 * 1e-9, scenario.shutter);
+    let h = scenario.camera.height() as usize;
+    let level = e.auto_level(scenario.seed, frame);
+    let gain = |row: usize| {
+        let t_row = t + shutter.row_offset_s(row as f64, h);
+        e.row_gain(level, t_row, shutter.exposure_s)
+    };
+    renderer.set_exposure(Some(&gain));
 }
 
 /// An outside pose carried through its frame at constant linear and angular

@@ -25,7 +25,10 @@
 //! - [`post`]: blur, gamma, noise.
 //! - [`shutter`]: row exposure times (rolling shutter) and motion-blur instants.
 //! - [`faults`]: snow, tint, red blob, black.
+//! - [`exposure`]: per-row gains on the ambient and the emitted light
+//!   ([`Renderer::set_exposure`]: auto-exposure, flicker, dimming).
 
+pub mod exposure;
 pub mod faults;
 pub mod floor;
 pub mod optics;
@@ -143,6 +146,8 @@ pub struct Renderer {
     row_corners: Vec<[f32; 2]>,
     linear: Vec<f32>,
     blurred: Vec<f32>,
+    /// The exposure gains of the frames being rendered (none by default).
+    lighting: exposure::Lighting,
 }
 
 impl Renderer {
@@ -168,6 +173,7 @@ impl Renderer {
             row_corners: Vec::new(),
             linear: vec![0.0; n],
             blurred: vec![0.0; n],
+            lighting: exposure::Lighting::default(),
         })
     }
 
@@ -183,6 +189,13 @@ impl Renderer {
     /// Bytes of one packed RGB8 frame.
     pub fn frame_bytes(&self) -> usize {
         self.camera.width() as usize * self.camera.height() as usize * 3
+    }
+
+    /// Sets the exposure gains of the frames rendered from now on: `gains(row)` for
+    /// each row (0 at the top), or `None` for none (the default). See [`exposure`].
+    pub fn set_exposure(&mut self, gains: Option<&dyn Fn(usize) -> exposure::RowGain>) {
+        let h = self.camera.height() as usize;
+        self.lighting.set(&self.scene, h, gains);
     }
 
     /// The per-sample form of a pose; refuses poses the renderer cannot image.
@@ -308,11 +321,12 @@ impl Renderer {
             .par_chunks_mut(w + 1)
             .zip(rays.corners().par_chunks(w + 1))
             .for_each(|(out, rays)| trace::corner_row(view, rays, out));
-        let (scene, corners) = (&self.scene, &self.corners);
+        let (base, lighting, corners) = (&self.scene, &self.lighting, &self.corners);
         self.linear
             .par_chunks_mut(w * 3)
             .enumerate()
             .for_each(|(v, row)| {
+                let scene = lighting.scene(base, v);
                 let upper = &corners[v * (w + 1)..(v + 1) * (w + 1)];
                 let lower = &corners[(v + 1) * (w + 1)..(v + 2) * (w + 1)];
                 trace::trace_row(scene, view, extras, rays.row(v), n * n, upper, lower, row)
@@ -340,7 +354,7 @@ impl Renderer {
         if self.row_corners.len() != 2 * (w + 1) * h {
             self.row_corners = vec![[0.0; 2]; 2 * (w + 1) * h];
         }
-        let (rays, scene) = (&self.rays, &self.scene);
+        let (rays, base, lighting) = (&self.rays, &self.scene, &self.lighting);
         let corner_rays = rays.corners();
         let inv_k = 1.0 / k as f32;
         self.linear
@@ -350,6 +364,7 @@ impl Renderer {
             .enumerate()
             .try_for_each(|(v, ((acc, scratch), corners))| {
                 let (upper, lower) = corners.split_at_mut(w + 1);
+                let scene = lighting.scene(base, v);
                 let t_row = shutter.row_offset_s(v as f64, h);
                 for i in 0..k {
                     let t = t_row + shutter.sub_exposure_offset_s(i, k);

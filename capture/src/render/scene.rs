@@ -9,6 +9,7 @@
 use super::floor::FloorTexture;
 use super::optics::{StackOptics, StripOptics};
 use estimator::Target;
+use std::sync::Arc;
 
 /// Linear-light colours and the lights' look.
 #[derive(Debug, Clone, Copy)]
@@ -105,8 +106,13 @@ pub struct Scene {
     stack: StackOptics,
     /// Floor depth below the top layer, metres.
     pub floor_depth: f32,
-    floor: FloorTexture,
+    /// Shared, so a per-row copy of the scene with its own exposure gains
+    /// ([`Scene::set_gains`]) does not copy the 0.5 MB shade lattice.
+    floor: Arc<FloorTexture>,
     backlight: [f32; 3],
+    /// Gain on the room-lit floor (folded into its shade); 1 unless
+    /// [`Scene::set_gains`] says otherwise.
+    ambient: f32,
 }
 
 impl Scene {
@@ -149,12 +155,13 @@ impl Scene {
             glow_boxes,
             stack: StackOptics::new(&target.stack),
             floor_depth: b.height as f32,
-            floor: FloorTexture::default(),
+            floor: Arc::new(FloorTexture::default()),
             backlight: [
                 bl[0] as f32 * look.backlight_gain,
                 bl[1] as f32 * look.backlight_gain,
                 bl[2] as f32 * look.backlight_gain,
             ],
+            ambient: 1.0,
         }
     }
 
@@ -165,8 +172,31 @@ impl Scene {
     }
 
     /// The floor's per-pixel shade at the floor point under top-layer point `p`.
+    /// It carries the ambient gain: every floor colour is a tile colour times it.
     pub fn floor_shade(&self, p: [f32; 2], g: [f32; 2]) -> f32 {
-        self.floor.shade(self.floor_point(p, g))
+        self.floor.shade(self.floor_point(p, g)) * self.ambient
+    }
+
+    /// Makes this scene `base` seen with exposure gains (linear light): `ambient` on
+    /// what the room lights (enclosure, ink, floor, a blob on it, the sky) and
+    /// `emitted` on what the target itself emits (the back light through the
+    /// rulings, the red lights' discs and halos). Every colour is a sum of one
+    /// ambient and one emitted term (a halo blends enclosure and glow linearly), so
+    /// scaling the constants scales each pixel exactly as scaling its two parts.
+    /// `self` must be a clone of `base` (the geometry is not copied).
+    pub fn set_gains(&mut self, base: &Scene, ambient: f32, emitted: f32) {
+        let (a, e) = (ambient, emitted);
+        let b = &base.look;
+        self.look = Appearance {
+            body: b.body.map(|c| c * a),
+            ink: b.ink.map(|c| c * a),
+            sky: b.sky.map(|c| c * a),
+            light: b.light.map(|c| c * e),
+            glow: b.glow.map(|c| c * e),
+            ..*b
+        };
+        self.backlight = base.backlight.map(|c| c * e);
+        self.ambient = base.ambient * a;
     }
 
     /// The floor texture.
@@ -196,7 +226,14 @@ impl Scene {
         if let Some(b) = blob {
             let (dx, dy) = (f[0] - b.centre[0], f[1] - b.centre[1]);
             if dx * dx + dy * dy <= b.radius * b.radius {
-                return blob_colour(shade);
+                // `shade` carries the ambient gain; the blob's own floor on it
+                // (0.6) is on the room's shade, so take the gain out and back.
+                let a = self.ambient;
+                if a == 1.0 {
+                    return blob_colour(shade);
+                }
+                let s = if a > 0.0 { shade / a } else { 0.0 };
+                return blob_colour(s).map(|c| c * a);
             }
         }
         let t = self.floor.tile(f);

@@ -25,6 +25,9 @@
 //! snow = 0.02
 //! blackout_rate = 0.005
 //! blackout_frames = [3, 10]
+//!
+//! [exposure]             # optional; auto-exposure steps, flicker, dimming
+//! auto_step = 0.4        # see [`exposure`] for every key
 //! ```
 //!
 //! Unknown keys and bad values are errors that name the key.
@@ -33,11 +36,14 @@
 //! ([`Scenario::pose_at`]): rows at their own times, blurred over the exposure. The
 //! truth of a frame stays the pose at its time, that of the middle row.
 //!
-//! Modules: [`motion`] (trajectories), [`schedule`] (fault kinds per frame).
+//! Modules: [`motion`] (trajectories), [`schedule`] (fault kinds per frame),
+//! [`exposure`] (brightness per frame and row).
 
+pub mod exposure;
 pub mod motion;
 pub mod schedule;
 
+pub use exposure::ExposureSpec;
 pub use motion::{Motion, MotionSpec};
 pub use schedule::{FaultRates, FaultSchedule};
 
@@ -88,6 +94,8 @@ struct File {
     motion: MotionSpec,
     #[serde(default)]
     faults: FaultRates,
+    #[serde(default)]
+    exposure: ExposureSpec,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -123,6 +131,9 @@ pub struct Scenario {
     pub shutter: Shutter,
     pub motion: Motion,
     pub faults: FaultRates,
+    /// Auto-exposure, flicker and dimming; `None` when the table is absent or
+    /// changes nothing (the frames are then rendered exactly as without it).
+    pub exposure: Option<ExposureSpec>,
 }
 
 /// Default frame rate, frames per second (the thesis's camera).
@@ -184,6 +195,7 @@ impl Scenario {
             other => bad("shutter", other.to_string()),
         })?;
         f.faults.validate()?;
+        f.exposure.validate()?;
         let motion = Motion::new(f.motion, f.seed, &camera, &target)?;
         let frames = f.frames.or(motion.frames()).unwrap_or(200);
         if frames == 0 || frames > 100_000_000 {
@@ -200,6 +212,7 @@ impl Scenario {
             shutter,
             motion,
             faults: f.faults,
+            exposure: (!f.exposure.is_identity()).then_some(f.exposure),
         })
     }
 
