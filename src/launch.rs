@@ -345,15 +345,12 @@ pub fn run_and_report(
     let claim = Claim::take(&cfg.prefix())?;
     let outcome = run(cfg, &opts, &claim)?;
     // A set that failed before any pose has nothing to sum up.
-    let nothing = outcome.failure.is_some() && outcome.collector.poses.is_empty();
+    let nothing = outcome.failure.is_some() && outcome.collector.tally.poses == 0;
     if summary && !nothing {
-        let c = &outcome.collector;
-        println!("{}", crate::summary::render(&c.poses, &c.references));
-        if !c.modes.is_empty() {
-            println!(
-                "{}",
-                crate::summary::control(&c.poses, &c.first_commands, &c.modes)
-            );
+        let t = &outcome.collector.tally;
+        println!("{}", crate::summary::render(t));
+        if !t.modes.is_empty() {
+            println!("{}", crate::summary::control(t));
         }
     }
     if outcome.restarts > 0 {

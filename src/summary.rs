@@ -1,33 +1,10 @@
-//! The end-of-run summary: accuracy against the reference poses and latency per stage.
+//! The end-of-run summary: accuracy against the reference poses and latency per stage,
+//! formatted from what the collector accumulated (see [`crate::collector::tally`]).
 
-use std::collections::HashMap;
+use crate::collector::tally::{Dist, Tally};
 
-use shm_config::{PoseMsg, ReferencePose};
-
-/// Percentiles of a sample set (nearest rank).
-pub struct Spread {
-    pub n: usize,
-    pub p50: f64,
-    pub p99: f64,
-    pub max: f64,
-}
-
-pub fn spread(mut v: Vec<f64>) -> Option<Spread> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
-    Some(Spread {
-        n: v.len(),
-        p50: at(0.5),
-        p99: at(0.99),
-        max: v[v.len() - 1],
-    })
-}
-
-fn line(name: &str, s: Option<Spread>, unit: &str) -> String {
-    match s {
+fn line(name: &str, d: &Dist, unit: &str) -> String {
+    match d.spread() {
         Some(s) => format!(
             "  {name:<25} n={:<5} p50={:>9.3} p99={:>9.3} max={:>9.3} {unit}",
             s.n, s.p50, s.p99, s.max
@@ -35,15 +12,6 @@ fn line(name: &str, s: Option<Spread>, unit: &str) -> String {
         None => format!("  {name:<25} (no data)"),
     }
 }
-
-/// Angle between two rotations given as (w, x, y, z), rad.
-fn angle_between(a: [f64; 4], b: [f64; 4]) -> f64 {
-    let dot: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>().abs();
-    2.0 * dot.min(1.0).acos()
-}
-
-/// The two stamps bounding a stage of a pose message.
-type StagePair = fn(&PoseMsg) -> (u64, u64);
 
 /// The controller's part: the two latencies that end at a command, and the modes.
 ///
@@ -53,167 +21,106 @@ type StagePair = fn(&PoseMsg) -> (u64, u64);
 ///   camera's and printed as its own stage;
 /// - exposure -> command: from the frame's `capture_ns` (its exposure, what the
 ///   control law's latency compensation uses) to that command, camera included.
-pub fn control(
-    poses: &[PoseMsg],
-    first_commands: &[(u64, u64)],
-    modes: &[(u64, shm_config::ControlMode)],
-) -> String {
-    // Both from the join of each first command with its pose, so that frames without
-    // an exposure (see `exposed`) are left out of both alike.
-    let by_sequence: HashMap<u64, &PoseMsg> = poses.iter().map(|p| (p.frame_sequence, p)).collect();
-    let since = |stamp: fn(&PoseMsg) -> u64| -> Vec<f64> {
-        first_commands
-            .iter()
-            .filter_map(|(seq, t)| {
-                let p = by_sequence.get(seq).filter(|p| exposed(p))?;
-                let from = stamp(p);
-                (from > 0 && *t >= from).then(|| (t - from) as f64 * 1e-6)
-            })
-            .collect()
-    };
+pub fn control(t: &Tally) -> String {
     let mut out = String::from("controller:\n");
     out += &line(
         "capture -> command",
-        spread(since(|p| p.frame_publish_ns)),
+        &t.capture_to_command,
         "ms  (ground station: frame on the frame service -> command)",
     );
     out += "\n";
     out += &line(
         "exposure -> command",
-        spread(since(|p| p.capture_ns)),
+        &t.exposure_to_command,
         "ms  (camera + ground station: the pose's age the law compensates)",
     );
     out += "\n  modes: ";
-    let t0 = modes.first().map_or(0, |m| m.0);
-    let steps: Vec<String> = modes
-        .iter()
-        .map(|(t, m)| {
-            format!(
-                "{} at {:.1} s",
-                m.name(),
-                t.saturating_sub(t0) as f64 * 1e-9
-            )
-        })
-        .collect();
+    let mut steps: Vec<String> = Vec::new();
+    if t.modes.earlier() > 0 {
+        steps.push(format!("({} earlier changes)", t.modes.earlier()));
+    }
+    steps.extend(
+        t.modes
+            .changes()
+            .map(|(since, m)| format!("{} at {:.1} s", m.name(), since as f64 * 1e-9)),
+    );
     out += &steps.join(" -> ");
     out
 }
 
-/// A frame with pixels: one without (corrupt, or no pose to render) was stamped when
-/// sent, had no exposure, and says nothing about the camera.
-fn exposed(p: &PoseMsg) -> bool {
-    p.is_valid() || p.reason != estimator::Reason::BadFrame.code()
-}
-
 /// The summary text.
-pub fn render(poses: &[PoseMsg], refs: &HashMap<u64, ReferencePose>) -> String {
+pub fn render(t: &Tally) -> String {
     let mut out = String::new();
-    let valid = poses.iter().filter(|p| p.is_valid()).count();
-    let dropped: u64 = poses.iter().map(|p| p.frames_dropped as u64).sum();
     out += &format!(
         "poses: {} ({} valid), frames dropped before the estimator: {}\n",
-        poses.len(),
-        valid,
-        dropped
+        t.poses, t.valid, t.frames_dropped
     );
-    let mut refused: Vec<(String, usize)> = Vec::new();
-    for p in poses.iter().filter(|p| !p.is_valid()) {
-        let name = estimator::Reason::from_code(p.reason)
-            .map_or_else(|| format!("code {}", p.reason), |r| r.name().to_string());
-        match refused.iter_mut().find(|(n, _)| *n == name) {
-            Some((_, k)) => *k += 1,
-            None => refused.push((name, 1)),
-        }
+    let mut refused: Vec<(String, u64)> = t
+        .refused()
+        .iter()
+        .map(|&(code, n)| {
+            let name = estimator::Reason::from_code(code)
+                .map_or_else(|| format!("code {code}"), |r| r.name().to_string());
+            (name, n)
+        })
+        .collect();
+    if t.refused_other > 0 {
+        refused.push(("other codes".into(), t.refused_other));
     }
     if !refused.is_empty() {
+        // Stable: equal counts stay in the order first seen.
         refused.sort_by_key(|r| std::cmp::Reverse(r.1));
         let list: Vec<String> = refused.iter().map(|(n, k)| format!("{n} {k}")).collect();
         out += &format!("refused: {}\n", list.join(", "));
     }
-    let mut pos_mm = Vec::new();
-    let mut att_deg = Vec::new();
-    let mut with_ref = 0;
-    for p in poses {
-        let Some(r) = refs.get(&p.capture_ns) else {
-            continue;
-        };
-        with_ref += 1;
-        if !p.is_valid() {
-            continue;
-        }
-        let d: f64 = (0..3)
-            .map(|i| (p.position[i] - r.position[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        pos_mm.push(d * 1000.0);
-        att_deg.push(angle_between(p.quaternion_wxyz, r.quaternion_wxyz).to_degrees());
-    }
-    out += &format!("accuracy vs reference ({with_ref} frames with a reference):\n");
-    out += &line("position error", spread(pos_mm), "mm");
+    out += &format!(
+        "accuracy vs reference ({} frames with a reference):\n",
+        t.with_reference
+    );
+    out += &line("position error", &t.position_error, "mm");
     out += "\n";
-    out += &line("attitude error", spread(att_deg), "deg");
+    out += &line("attitude error", &t.attitude_error, "deg");
     out += "\n";
-    out += &latency(poses);
+    out += &latency(t);
     out
 }
 
 /// The latency section: the camera's own latency, then the ground station's stages.
-fn latency(poses: &[PoseMsg]) -> String {
-    let ms = |f: StagePair, of: &dyn Fn(&PoseMsg) -> bool| {
-        spread(
-            poses
-                .iter()
-                .filter(|p| of(p))
-                .map(f)
-                .filter(|(a, b)| *a > 0 && b >= a)
-                .map(|(a, b)| (b - a) as f64 * 1e-6)
-                .collect(),
-        )
-    };
+fn latency(t: &Tally) -> String {
+    let l = &t.latency;
     let mut out = String::from("latency (monotonic clock):\n");
     out += &line(
         "camera: exposure -> sent",
-        ms(|p| (p.capture_ns, p.frame_publish_ns), &exposed),
+        &l.camera,
         "ms  (the camera's own: render, or readout and transfer)",
     );
     out += "\n";
-    let stages: [(&str, StagePair); 5] = [
-        ("frame sent -> received", |p| {
-            (p.frame_publish_ns, p.receive_ns)
-        }),
-        ("received -> estimate", |p| {
-            (p.receive_ns, p.estimate_start_ns)
-        }),
-        ("estimate", |p| (p.estimate_start_ns, p.estimate_end_ns)),
-        ("estimate -> pose sent", |p| {
-            (p.estimate_end_ns, p.publish_ns)
-        }),
-        ("frame sent -> pose sent", |p| {
-            (p.frame_publish_ns, p.publish_ns)
-        }),
+    let stages = [
+        ("frame sent -> received", &l.sent_to_received),
+        ("received -> estimate", &l.received_to_estimate),
+        ("estimate", &l.estimate),
+        ("estimate -> pose sent", &l.estimate_to_sent),
+        ("frame sent -> pose sent", &l.frame_to_pose),
+        ("exposure -> pose sent", &l.exposure_to_pose),
     ];
-    for (name, f) in stages {
-        out += &line(name, ms(f, &|_| true), "ms");
+    for (name, d) in stages {
+        out += &line(name, d, "ms");
         out += "\n";
     }
-    out += &line(
-        "exposure -> pose sent",
-        ms(|p| (p.capture_ns, p.publish_ns), &exposed),
-        "ms",
-    );
-    out += "\n";
     out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use shm_config::{ControlCommand, ControlMode, PoseMsg, ReferencePose};
 
-    #[test]
-    fn percentiles_by_nearest_rank() {
-        let s = spread((1..=100).map(f64::from).collect()).unwrap();
-        assert_eq!((s.p50, s.p99, s.max), (50.0, 99.0, 100.0));
-        assert!(spread(vec![]).is_none());
+    fn tally_of(poses: &[PoseMsg]) -> Tally {
+        let mut t = Tally::new();
+        for p in poses {
+            t.pose(p);
+        }
+        t
     }
 
     #[test]
@@ -231,9 +138,13 @@ mod tests {
             quaternion_wxyz: [0.0, 1.0, 0.0, 0.0],
             ..Default::default()
         };
-        let text = render(&[p], &HashMap::from([(10, r)]));
+        let mut t = Tally::new();
+        t.reference(&r);
+        t.pose(&p);
+        let text = render(&t);
         // 3 cm and 4 cm off: 50 mm.
         assert!(text.contains("p50=   50.000"), "{text}");
+        assert!(text.contains("(1 frames with a reference)"), "{text}");
     }
 
     fn stamped(seq: u64, capture: u64, sent: u64, reason: u16) -> PoseMsg {
@@ -257,33 +168,74 @@ mod tests {
             .unwrap_or_else(|| panic!("no `{name}` in\n{text}"))
     }
 
+    /// The figure after `key` (`p50=`) in a summary row.
+    fn figure(row: &str, key: &str) -> f64 {
+        let at = row.find(key).unwrap_or_else(|| panic!("no {key} in {row}"));
+        let rest = row[at + key.len()..].trim_start();
+        let end = rest.find(' ').unwrap_or(rest.len());
+        rest[..end]
+            .parse()
+            .unwrap_or_else(|_| panic!("{key} in {row}"))
+    }
+
+    /// Within the histograms' precision (3 significant digits).
+    fn close(row: &str, key: &str, want: f64) {
+        let got = figure(row, key);
+        assert!(
+            (got - want).abs() <= want * 1e-3 + 1e-3,
+            "{key} {want} in {row}"
+        );
+    }
+
     #[test]
     fn the_camera_latency_is_its_own_stage_and_leaves_out_frames_without_pixels() {
         let ms = 1_000_000;
         // Two frames exposed 25 ms before they were sent; one corrupt frame stamped
         // when sent (no exposure): the camera's latency is 25 ms, not 0.
         let bad = estimator::Reason::BadFrame.code();
+        let weak = estimator::Reason::WeakFringes.code();
         let poses = [
             stamped(0, 100 * ms, 125 * ms, 0),
-            stamped(1, 150 * ms, 175 * ms, estimator::Reason::WeakFringes.code()),
+            stamped(1, 150 * ms, 175 * ms, weak),
             stamped(2, 200 * ms, 200 * ms, bad),
+            stamped(3, 250 * ms, 275 * ms, weak),
         ];
-        let text = render(&poses, &HashMap::new());
+        let text = render(&tally_of(&poses));
+        assert!(
+            text.contains("poses: 4 (1 valid)")
+                && text.contains("refused: weak-fringes 2, bad-frame 1"),
+            "{text}"
+        );
         let camera = row(&text, "camera: exposure -> sent");
         assert!(
-            camera.contains("n=2 ") && camera.contains("p50=   25.000"),
+            camera.contains("n=3 ") && camera.contains("p50=   25.000"),
             "{camera}"
         );
         let own = row(&text, "frame sent -> pose sent");
         assert!(
-            own.contains("n=3 ") && own.contains("max=    1.200"),
+            own.contains("n=4 ") && own.contains("max=    1.200"),
             "{own}"
         );
         let total = row(&text, "exposure -> pose sent");
         assert!(
-            total.contains("n=2 ") && total.contains("max=   26.200"),
+            total.contains("n=3 ") && total.contains("max=   26.200"),
             "{total}"
         );
+    }
+
+    fn command(
+        pose_sequence: u64,
+        pose_capture_ns: u64,
+        t_ns: u64,
+        mode: ControlMode,
+    ) -> ControlCommand {
+        ControlCommand {
+            t_ns,
+            pose_sequence,
+            pose_capture_ns,
+            mode: mode as u32,
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -295,23 +247,49 @@ mod tests {
             stamped(5, 150 * ms, 175 * ms, 0),
             stamped(6, 200 * ms, 200 * ms, bad),
         ];
+        let mut t = tally_of(&poses);
         // Commands 2 ms and 3 ms after their frames were sent; one of a frame without
-        // pixels (no exposure), one of an unknown pose: both left out.
-        let firsts = [(4, 127 * ms), (5, 178 * ms), (6, 201 * ms), (9, 300 * ms)];
-        let modes = [(0, shm_config::ControlMode::Hover)];
-        let text = control(&poses, &firsts, &modes);
+        // pixels (no exposure), one of an unknown pose: both left out; a second
+        // command of the same pose is its age, not the loop's latency.
+        let hover = ControlMode::Hover;
+        for c in [
+            command(4, 100 * ms, 127 * ms, hover),
+            command(4, 100 * ms, 150 * ms, hover),
+            command(5, 150 * ms, 178 * ms, hover),
+            command(6, 200 * ms, 201 * ms, hover),
+            command(9, 300 * ms, 300 * ms, hover),
+        ] {
+            t.command(&c);
+        }
+        let text = control(&t);
         let own = row(&text, "capture -> command");
-        assert!(
-            own.contains("n=2 ") && own.contains("p50=    2.000"),
-            "{own}"
-        );
+        assert!(own.contains("n=2 "), "{own}");
+        close(own, "p50=", 2.0);
         assert!(own.contains("max=    3.000"), "{own}");
         let all = row(&text, "exposure -> command");
-        assert!(
-            all.contains("n=2 ") && all.contains("p50=   27.000"),
-            "{all}"
-        );
+        assert!(all.contains("n=2 "), "{all}");
+        close(all, "p50=", 27.0);
         assert!(all.contains("max=   28.000"), "{all}");
-        assert!(text.contains("modes: hover at 0.0 s"));
+        assert!(text.contains("modes: hover at 0.0 s"), "{text}");
+    }
+
+    #[test]
+    fn a_flapping_mode_prints_its_last_changes_and_counts_the_earlier() {
+        let mut t = Tally::new();
+        let s = 1_000_000_000;
+        for i in 0..1000u64 {
+            let m = [ControlMode::Hold, ControlMode::Hover][(i % 2) as usize];
+            t.command(&command(0, 0, 10 * s + i * s / 10, m));
+        }
+        let text = control(&t);
+        let modes = row(&text, "modes:").trim_start();
+        let n = crate::collector::tally::MAX_MODE_CHANGES;
+        assert!(
+            modes.starts_with(&format!("modes: ({} earlier changes) -> ", 1000 - n)),
+            "{modes}"
+        );
+        // Times still count from the first change; the last is at 99.9 s.
+        assert!(modes.ends_with("hover at 99.9 s"), "{modes}");
+        assert_eq!(modes.matches(" at ").count(), n);
     }
 }
