@@ -6,6 +6,7 @@ pub mod live; // `synth live`: the synthetic camera rendering into loaned frame 
 pub mod mcap_source; // frames and poses read back out of an MCAP recording (for replay)
 pub mod record; // frames, poses, references, commands -> an MCAP file Foxglove opens
 pub mod record_command; // the controller's ControlCommand as the recorder's /command JSON
+pub mod record_recover; // `record --recover`: a valid MCAP out of a killed or damaged recording
 pub mod render; // the synthetic camera: ray-traced frames of the moire target from a pose
 pub mod replay; // recordings (PNG directory, MCAP) replayed onto the frame service
 pub mod scenario; // scenario files: motion (hover/wander/descent/grid), fault schedule, seed

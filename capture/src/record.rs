@@ -12,6 +12,16 @@
 //! offset to wall time). The recorder subscribes like any other subscriber: when it
 //! falls behind (disk too slow) its queue overwrites the oldest frames and the gap is
 //! counted, the pipeline never waits for it.
+//!
+//! A killed recorder (SIGKILL, a crash) cannot write the summary and footer, and
+//! its open chunk still has the writer's placeholder length (u64::MAX): standard
+//! readers reject such a file. So the recorder closes its chunks itself
+//! ([`ChunkPolicy`]: at 1 MiB or 1 s of messages) and flushes the file after each,
+//! so that every closed chunk is whole in the file; a kill loses the open chunk
+//! only, and `record --recover IN OUT` ([`crate::record_recover`]) writes the
+//! summary and footer a standard reader needs. (The flush hands the chunk to the
+//! kernel, which a killed process cannot take back; it is not an fsync, so a power
+//! cut can lose what the kernel had not written yet.)
 
 use crate::foxglove::{
     encode_raw_image, raw_image_descriptor_set, timestamp, PoseInFrame, RawImage, POSE_IN_FRAME,
@@ -55,6 +65,35 @@ pub fn mcap_err(what: &'static str) -> impl FnOnce(mcap::McapError) -> RecordErr
     move |source| RecordError::Mcap { what, source }
 }
 
+/// When the recorder closes its open chunk. A closed chunk is whole in the file
+/// (length, CRC, message index; the output flushed), so it survives a kill; the
+/// open one is what a kill loses. Smaller chunks lose less, compress a little
+/// worse and cost one write each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkPolicy {
+    /// A chunk holds at most this many bytes of message records (uncompressed),
+    /// or one message when that message alone is larger.
+    pub max_bytes: u64,
+    /// A chunk closes once its first message is this old (log times), ns; the
+    /// live recorder also closes an idle chunk this old at its 200 ms tick.
+    pub max_age_ns: u64,
+}
+
+impl Default for ChunkPolicy {
+    /// 1 MiB (mcap's own default chunk size: one VGA RGB frame a chunk) or 1 s
+    /// (the poses and commands of a run without frames).
+    fn default() -> Self {
+        ChunkPolicy {
+            max_bytes: 1 << 20,
+            max_age_ns: 1_000_000_000,
+        }
+    }
+}
+
+/// Bytes of a message record besides its data: opcode, length, channel,
+/// sequence, log and publish times.
+const MESSAGE_RECORD_OVERHEAD: u64 = 1 + 8 + 2 + 4 + 8 + 8;
+
 /// What a recording holds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RecordStats {
@@ -77,16 +116,39 @@ pub struct Recorder<W: Write + Seek> {
     command: u16,
     sequence: u32,
     buf: Vec<u8>,
+    policy: ChunkPolicy,
+    /// Message bytes in the open chunk, and its first message's log time (None:
+    /// no chunk open).
+    open_bytes: u64,
+    open_since: Option<u64>,
     pub stats: RecordStats,
 }
 
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording into `out`; `wall_minus_monotonic_ns` goes into the metadata so
-    /// a reader can turn the monotonic stamps into wall time.
+    /// a reader can turn the monotonic stamps into wall time. Chunks as
+    /// [`ChunkPolicy::default`].
     pub fn new(
         out: W,
         compression: Compression,
         wall_minus_monotonic_ns: i128,
+    ) -> Result<Self, RecordError> {
+        Self::with_chunks(
+            out,
+            compression,
+            wall_minus_monotonic_ns,
+            ChunkPolicy::default(),
+        )
+    }
+
+    /// [`Self::new`] with chunks closed by `policy`. The header, schemas, channels
+    /// and metadata are flushed to `out` before this returns, so even a recording
+    /// killed before its first message keeps them.
+    pub fn with_chunks(
+        out: W,
+        compression: Compression,
+        wall_minus_monotonic_ns: i128,
+        policy: ChunkPolicy,
     ) -> Result<Self, RecordError> {
         let compression = match compression {
             Compression::None => None,
@@ -97,6 +159,10 @@ impl<W: Write + Seek> Recorder<W> {
             .compression(compression)
             .profile("")
             .library(concat!("groundstation-record/", env!("CARGO_PKG_VERSION")))
+            // The recorder closes chunks itself (`policy`), flushing each: mcap's own
+            // closing happens inside a write and leaves the closed chunk in `out`'s
+            // buffer, where a kill loses it.
+            .chunk_size(None)
             .create(out)
             .map_err(mcap_err("creating the file"))?;
         let no_meta = BTreeMap::new();
@@ -139,6 +205,9 @@ impl<W: Write + Seek> Recorder<W> {
                 metadata: clock,
             })
             .map_err(mcap_err("writing the clock metadata"))?;
+        writer
+            .flush()
+            .map_err(mcap_err("flushing the file's start"))?;
         Ok(Self {
             writer,
             image,
@@ -148,6 +217,9 @@ impl<W: Write + Seek> Recorder<W> {
             command,
             sequence: 0,
             buf: Vec::new(),
+            policy,
+            open_bytes: 0,
+            open_since: None,
             stats: RecordStats::default(),
         })
     }
@@ -160,9 +232,41 @@ impl<W: Write + Seek> Recorder<W> {
             log_time: log_ns,
             publish_time: publish_ns,
         };
+        let bytes = MESSAGE_RECORD_OVERHEAD + self.buf.len() as u64;
+        if self.open_bytes > 0 && self.open_bytes + bytes > self.policy.max_bytes {
+            self.close_chunk()?;
+        }
         self.writer
             .write_to_known_channel(&header, &self.buf)
-            .map_err(mcap_err("writing a message"))
+            .map_err(mcap_err("writing a message"))?;
+        self.open_bytes += bytes;
+        let since = *self.open_since.get_or_insert(log_ns);
+        if self.open_bytes >= self.policy.max_bytes
+            || log_ns.saturating_sub(since) >= self.policy.max_age_ns
+        {
+            self.close_chunk()?;
+        }
+        Ok(())
+    }
+
+    /// Closes the open chunk (if any) and flushes the output: from here on a kill
+    /// loses none of the messages written so far.
+    pub fn close_chunk(&mut self) -> Result<(), RecordError> {
+        if self.open_since.take().is_some() {
+            self.open_bytes = 0;
+            self.writer.flush().map_err(mcap_err("closing a chunk"))?;
+        }
+        Ok(())
+    }
+
+    /// Closes the open chunk if its first message is [`ChunkPolicy::max_age_ns`]
+    /// old at `now_ns` (the log-time clock): a chunk does not stay open, losable,
+    /// while no message comes.
+    pub fn close_stale_chunk(&mut self, now_ns: u64) -> Result<(), RecordError> {
+        match self.open_since {
+            Some(t) if now_ns.saturating_sub(t) >= self.policy.max_age_ns => self.close_chunk(),
+            _ => Ok(()),
+        }
     }
 
     /// Writes one frame (received at `log_ns`); corrupt frames, unknown pixel formats and
@@ -305,6 +409,8 @@ pub struct Missed {
 
 /// Records the services of `bus` into `out` until `duration` passed (if given) or a
 /// termination signal arrives; the file is finished (index, summary) either way.
+/// Killed instead, the file holds every chunk closed so far ([`ChunkPolicy`]) and
+/// needs `record --recover` to get its summary and footer.
 pub fn record_live(
     bus: &shm_config::Bus,
     out: &std::path::Path,
@@ -406,8 +512,14 @@ pub fn record_live(
             failure = Some(e);
             return CallbackProgression::Stop;
         }
-        if id.has_event_from(&tick) && duration.is_some_and(|d| start.elapsed() >= d) {
-            return CallbackProgression::Stop;
+        if id.has_event_from(&tick) {
+            if let Err(e) = rec.close_stale_chunk(monotonic_ns()) {
+                failure = Some(e);
+                return CallbackProgression::Stop;
+            }
+            if duration.is_some_and(|d| start.elapsed() >= d) {
+                return CallbackProgression::Stop;
+            }
         }
         CallbackProgression::Continue
     });

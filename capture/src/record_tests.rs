@@ -329,3 +329,115 @@ fn record_live_writes_every_command_of_the_controller() {
 fn without_a_controller_the_command_topic_stays_empty() {
     assert!(record_live_commands("none", &[]).is_empty());
 }
+
+/// The messages per chunk of a finished recording, in file order (the first chunk,
+/// schemas and channels only, left out).
+fn messages_per_chunk(bytes: &[u8]) -> Vec<usize> {
+    let summary = mcap::Summary::read(bytes).unwrap().unwrap();
+    let counts: Vec<usize> = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| summary.stream_chunk(bytes, c).unwrap().count())
+        .collect();
+    assert_eq!(
+        counts[0], 0,
+        "the schemas and channels are a chunk of their own"
+    );
+    counts[1..].to_vec()
+}
+
+#[test]
+fn chunks_close_at_the_policys_size_or_age_so_a_kill_loses_little() {
+    // By size: 3 frames of 8x4 (120 bytes of strided pixels, ~185 a record) in
+    // 600 bytes; a chunk closes before a message that would not fit.
+    let policy = ChunkPolicy {
+        max_bytes: 600,
+        max_age_ns: u64::MAX,
+    };
+    let mut rec =
+        Recorder::with_chunks(Cursor::new(Vec::new()), Compression::None, 0, policy).unwrap();
+    for k in 0..10 {
+        let (h, payload, _) = frame(k);
+        rec.write_frame(&h, &payload, h.publish_ns).unwrap();
+    }
+    let (_, out) = rec.finish().unwrap();
+    assert_eq!(messages_per_chunk(out.get_ref()), [3, 3, 3, 1]);
+
+    // By age: poses (stats only) 0.3 s apart close a chunk once it is 1 s old.
+    let policy = ChunkPolicy {
+        max_bytes: u64::MAX,
+        max_age_ns: 1_000_000_000,
+    };
+    let mut rec =
+        Recorder::with_chunks(Cursor::new(Vec::new()), Compression::Lz4, 0, policy).unwrap();
+    for k in 0..12 {
+        rec.write_pose(&pose(k, false), k * 300_000_000).unwrap();
+    }
+    // An idle chunk: closed by the tick once it is old enough, not before.
+    rec.close_stale_chunk(12 * 300_000_000).unwrap();
+    let (_, out) = rec.finish().unwrap();
+    assert_eq!(messages_per_chunk(out.get_ref()), [5, 5, 2]);
+
+    let mut rec =
+        Recorder::with_chunks(Cursor::new(Vec::new()), Compression::Lz4, 0, policy).unwrap();
+    rec.write_pose(&pose(1, false), 0).unwrap();
+    rec.close_stale_chunk(999_999_999).unwrap();
+    rec.write_pose(&pose(2, false), 999_999_999).unwrap();
+    rec.close_stale_chunk(1_000_000_000).unwrap();
+    rec.write_pose(&pose(3, false), 1_000_000_001).unwrap();
+    let (_, out) = rec.finish().unwrap();
+    assert_eq!(messages_per_chunk(out.get_ref()), [2, 1]);
+}
+
+/// A file that outlives its writer (shared), to see what reached it so far.
+#[derive(Clone, Default)]
+struct Shared(std::rc::Rc<std::cell::RefCell<Cursor<Vec<u8>>>>);
+
+impl std::io::Write for Shared {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.borrow_mut().write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl std::io::Seek for Shared {
+    fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.0.borrow_mut().seek(pos)
+    }
+}
+
+#[test]
+fn every_closed_chunk_is_in_the_file_before_the_next_message() {
+    // What reached the file after each write is what a kill would leave: each
+    // closed chunk (and its index) is flushed through the 1 MiB BufWriter.
+    let file = Shared::default();
+    let policy = ChunkPolicy {
+        max_bytes: 600,
+        max_age_ns: u64::MAX,
+    };
+    let out = std::io::BufWriter::with_capacity(1 << 20, file.clone());
+    let mut rec = Recorder::with_chunks(out, Compression::Lz4, 0, policy).unwrap();
+    let in_file = || file.0.borrow().get_ref().len();
+    let start = in_file();
+    let mut sizes = Vec::new();
+    for k in 0..6 {
+        let (h, payload, _) = frame(k);
+        rec.write_frame(&h, &payload, h.publish_ns).unwrap();
+        sizes.push(in_file());
+    }
+    // The file's start (header, schemas, channels, metadata) was flushed by
+    // `with_chunks`. Of an open chunk only its placeholder header is in the file
+    // (mcap's writer seeks, and a seek flushes the BufWriter); frames 0-2 reach
+    // it whole, closed, when frame 3 does not fit in their chunk.
+    assert!(start > 0);
+    let open_header = sizes[0] - start;
+    assert!(open_header > 0 && open_header < 64, "{open_header}");
+    assert_eq!(sizes[..3], [sizes[0]; 3]);
+    assert!(sizes[3] > sizes[2] + 3 * 150);
+    assert_eq!(sizes[3..], [sizes[3]; 3]);
+    let (_, out) = rec.finish().unwrap();
+    drop(out);
+    assert_eq!(messages_per_chunk(file.0.borrow().get_ref()), [3, 3]);
+}

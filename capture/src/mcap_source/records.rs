@@ -13,6 +13,10 @@
 //! record of it is handed out: a damaged chunk is skipped as a whole and reported
 //! ([`RecordError::BadChunk`]), and the reading goes on with the next one. The data
 //! section CRC (when not 0) is checked at the end of the data section.
+//!
+//! When the reading stops, [`Records::intact_end`] says where: the offset just past
+//! the last whole top-level record, which is where `record --recover` looks for
+//! what a killed writer left (its open chunk).
 
 use std::fs::File;
 use std::io::{self, Read};
@@ -48,6 +52,8 @@ pub enum RecordError {
         index: u64,
         /// The chunk's message time range, when its header says it.
         times: String,
+        /// Size of the chunk record in the file (opcode and length included).
+        bytes: u64,
         why: McapError,
     },
 }
@@ -62,13 +68,17 @@ impl RecordError {
 /// The records of one MCAP file, in file order, chunks opened.
 pub struct Records {
     file: File,
-    /// Bytes of the file not read yet.
+    /// Bytes of the file not read yet, and of the whole file.
     left: u64,
+    len: u64,
+    /// Offset just past the last whole top-level record read.
+    intact: u64,
     outer: LinearReader,
     /// The reader of the chunk being handed out, and its message times (to name it).
     chunk: Option<(LinearReader, String)>,
-    /// Chunks met so far.
+    /// Chunks met so far, and the size of the last one (its whole record).
     chunks: u64,
+    chunk_bytes: u64,
     limit: usize,
     done: bool,
 }
@@ -84,9 +94,12 @@ impl Records {
         Self {
             file,
             left: len,
+            len,
+            intact: 0,
             outer: LinearReader::new_with_options(options),
             chunk: None,
             chunks: 0,
+            chunk_bytes: 0,
             limit,
             done: false,
         }
@@ -115,6 +128,7 @@ impl Records {
                         return Some(Err(RecordError::BadChunk {
                             index: self.chunks.saturating_sub(1),
                             times,
+                            bytes: self.chunk_bytes,
                             why,
                         }));
                     }
@@ -142,6 +156,9 @@ impl Records {
                     }
                 }
                 LinearReadEvent::Record { opcode, data } if opcode == op::CHUNK => {
+                    // The reader asks for exactly the bytes of the record it reads, so
+                    // what was read of the file ends where this record ends.
+                    self.intact = self.len.saturating_sub(self.left);
                     let mut inner = chunk_reader(self.limit);
                     let len = data.len() as u64;
                     let buf = inner.insert(RECORD_PREFIX + data.len());
@@ -150,9 +167,11 @@ impl Records {
                     buf[RECORD_PREFIX..].copy_from_slice(data);
                     inner.notify_read(RECORD_PREFIX + data.len());
                     self.chunks += 1;
+                    self.chunk_bytes = (RECORD_PREFIX + data.len()) as u64;
                     self.chunk = Some((inner, chunk_times(data)));
                 }
                 LinearReadEvent::Record { opcode, data } => {
+                    self.intact = self.len.saturating_sub(self.left);
                     if let Some(t) = take(opcode, data) {
                         return Some(Ok(t));
                     }
@@ -160,6 +179,19 @@ impl Records {
             }
         }
         None
+    }
+
+    /// Offset just past the last whole top-level record read (a chunk counts once
+    /// it was read whole, before its CRC is checked); 0 before the first record.
+    /// Once the reading has stopped on a length or the end of the file, the record
+    /// that could not be read starts here.
+    pub fn intact_end(&self) -> u64 {
+        self.intact
+    }
+
+    /// Chunks met so far (damaged ones included).
+    pub fn chunks(&self) -> u64 {
+        self.chunks
     }
 
     /// Ends the reading (the caller found the structure broken).
