@@ -398,10 +398,7 @@ fn decode_compressed(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<Mcap
     let (t_ns, format, pixels) = if kind == ChannelKind::JsonCompressed {
         let m: JsonCompressedImage =
             serde_json::from_slice(data).map_err(|e| format!("bad JSON: {e}"))?;
-        let px = base64::engine::general_purpose::STANDARD
-            .decode(m.data.as_bytes())
-            .map_err(|e| format!("bad base64 data: {e}"))?;
-        (m.timestamp.ns(), m.format, px)
+        (m.timestamp.ns(), m.format, base64_data(&m.data)?)
     } else {
         let m = CompressedImage::decode(data).map_err(|e| format!("bad protobuf: {e}"))?;
         let t = m.timestamp.as_ref().map(timestamp_ns).unwrap_or(0);
@@ -422,6 +419,13 @@ fn decode_compressed(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<Mcap
     })
 }
 
+/// The pixels of a JSON image message (base64).
+fn base64_data(data: &str) -> Result<Vec<u8>, String> {
+    base64::engine::general_purpose::STANDARD
+        .decode(data.as_bytes())
+        .map_err(|e| format!("bad base64 data: {e}"))
+}
+
 /// One image message, still in its recorded encoding, checked.
 fn decode_image(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage, String> {
     if matches!(
@@ -434,9 +438,7 @@ fn decode_image(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage
         ChannelKind::JsonImage => {
             let m: JsonRawImage =
                 serde_json::from_slice(data).map_err(|e| format!("bad JSON: {e}"))?;
-            let px = base64::engine::general_purpose::STANDARD
-                .decode(m.data.as_bytes())
-                .map_err(|e| format!("bad base64 data: {e}"))?;
+            let px = base64_data(&m.data)?;
             (m.timestamp.ns(), m.width, m.height, m.encoding, m.step, px)
         }
         _ => {

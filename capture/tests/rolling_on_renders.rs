@@ -15,7 +15,7 @@ mod render_support;
 
 use estimator::motion::{FrameMotion, Rate, RowMotion};
 use estimator::{score, Camera, Estimator, EstimatorOptions, Method, Target};
-use render_support::scoring::{render, Shot};
+use render_support::scoring::{max_line, render, Shot};
 
 /// The rolling-shutter approach of `scenarios/rolling.toml`, its first 40 frames
 /// (0.80 down to about 0.65 m, the weave at full speed).
@@ -54,18 +54,6 @@ fn errors(poses: &[(usize, estimator::Pose)], shots: &[Shot]) -> [f64; 6] {
     max
 }
 
-fn line(m: &[f64; 6]) -> String {
-    format!(
-        "max x {:.3} y {:.3} z {:.3} mm, roll {:.4} pitch {:.4} yaw {:.4} deg",
-        m[0] * 1e3,
-        m[1] * 1e3,
-        m[2] * 1e3,
-        m[3].to_degrees(),
-        m[4].to_degrees(),
-        m[5].to_degrees()
-    )
-}
-
 fn within_bars(m: &[f64; 6]) -> bool {
     m[..3].iter().all(|e| *e <= 0.5e-3) && m[3..].iter().all(|e| *e <= 0.05f64.to_radians())
 }
@@ -100,9 +88,9 @@ fn with_the_motion_given_rolling_frames_meet_the_bars() {
         "{} of {} given, {}; refused {refused:?}",
         given.len(),
         shots.len() - 2,
-        line(&max)
+        max_line(&max)
     );
-    assert!(within_bars(&max), "{}", line(&max));
+    assert!(within_bars(&max), "{}", max_line(&max));
     assert!(given.len() + 1 >= shots.len() - 2, "refused {refused:?}");
 }
 
@@ -117,8 +105,13 @@ fn from_its_own_track_it_gives_no_pose_beyond_the_bars() {
         }
     }
     let max = errors(&given, &shots);
-    println!("{} of {} given, {}", given.len(), shots.len(), line(&max));
-    assert!(within_bars(&max), "{}", line(&max));
+    println!(
+        "{} of {} given, {}",
+        given.len(),
+        shots.len(),
+        max_line(&max)
+    );
+    assert!(within_bars(&max), "{}", max_line(&max));
 }
 
 #[test]

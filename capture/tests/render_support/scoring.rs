@@ -67,17 +67,21 @@ impl Tally {
 
     /// The largest errors, mm and degrees.
     pub fn max_line(&self) -> String {
-        let m = self.max;
-        format!(
-            "max x {:.3} y {:.3} z {:.3} mm | roll {:.4} pitch {:.4} yaw {:.4} deg",
-            m[0] * 1e3,
-            m[1] * 1e3,
-            m[2] * 1e3,
-            m[3].to_degrees(),
-            m[4].to_degrees(),
-            m[5].to_degrees()
-        )
+        max_line(&self.max)
     }
+}
+
+/// Largest errors X, Y, Z (m), roll, pitch, yaw (rad) as mm and degrees.
+pub fn max_line(m: &[f64; 6]) -> String {
+    format!(
+        "max x {:.3} y {:.3} z {:.3} mm | roll {:.4} pitch {:.4} yaw {:.4} deg",
+        m[0] * 1e3,
+        m[1] * 1e3,
+        m[2] * 1e3,
+        m[3].to_degrees(),
+        m[4].to_degrees(),
+        m[5].to_degrees()
+    )
 }
 
 /// Absolute errors X, Y, Z (m), roll, pitch, yaw (rad) of `est` against `truth`.
