@@ -36,9 +36,10 @@
 //! ([`Scenario::pose_at`]): rows at their own times, blurred over the exposure. The
 //! truth of a frame stays the pose at its time, that of the middle row.
 //!
-//! Modules: [`motion`] (trajectories), [`schedule`] (fault kinds per frame),
+//! Modules: [`motion`] (trajectories), [`approach`] (the fast weaving approach), [`schedule`] (fault kinds per frame),
 //! [`exposure`] (brightness per frame and row).
 
+pub mod approach;
 pub mod exposure;
 pub mod motion;
 pub mod schedule;
