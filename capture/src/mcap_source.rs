@@ -393,8 +393,11 @@ impl Iterator for McapFrames {
     }
 }
 
+/// An image message's time, width, height, encoding, step and pixels.
+type ImageParts = (u64, u32, u32, String, u32, Vec<u8>);
+
 /// One compressed image message: its picture kept as it is, its size from its header.
-fn decode_compressed(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage, String> {
+fn decode_compressed(data: &[u8], kind: ChannelKind) -> Result<ImageParts, String> {
     let (t_ns, format, pixels) = if kind == ChannelKind::JsonCompressed {
         let m: JsonCompressedImage =
             serde_json::from_slice(data).map_err(|e| format!("bad JSON: {e}"))?;
@@ -406,17 +409,8 @@ fn decode_compressed(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<Mcap
     };
     let compression = Compression::of_format(&format)?;
     let (width, height) = compression.dimensions(&pixels)?;
-    Ok(McapImage {
-        topic: Arc::from(""),
-        sequence: 0,
-        t_ns,
-        log_ns,
-        width,
-        height,
-        encoding: compression.encoding().into(),
-        step: 0,
-        pixels,
-    })
+    let encoding = compression.encoding().to_string();
+    Ok((t_ns, width, height, encoding, 0, pixels))
 }
 
 /// The pixels of a JSON image message (base64).
@@ -428,13 +422,10 @@ fn base64_data(data: &str) -> Result<Vec<u8>, String> {
 
 /// One image message, still in its recorded encoding, checked.
 fn decode_image(data: &[u8], kind: ChannelKind, log_ns: u64) -> Result<McapImage, String> {
-    if matches!(
-        kind,
-        ChannelKind::ProtobufCompressed | ChannelKind::JsonCompressed
-    ) {
-        return decode_compressed(data, kind, log_ns);
-    }
     let (t_ns, width, height, encoding, step, pixels) = match kind {
+        ChannelKind::ProtobufCompressed | ChannelKind::JsonCompressed => {
+            decode_compressed(data, kind)?
+        }
         ChannelKind::JsonImage => {
             let m: JsonRawImage =
                 serde_json::from_slice(data).map_err(|e| format!("bad JSON: {e}"))?;
